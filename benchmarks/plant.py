@@ -41,7 +41,7 @@ class JointPD:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=10.0, help="robot time to simulate [s]")
-    parser.add_argument("--substeps", type=int, default=2)
+    parser.add_argument("--substeps", type=int, default=1, help="integration steps per 1 ms period")
     parser.add_argument("--quick", action="store_true", help="0.2 s (a smoke test, not a measurement)")
     args = parser.parse_args()
     seconds = 0.2 if args.quick else args.seconds
@@ -67,7 +67,8 @@ def main() -> None:
         return wrapper
 
     plant_module.pin.constraintDynamics = timed_constraint_dynamics  # type: ignore[attr-defined]
-    plant._accelerations = timed("drives + dynamics (accelerations)", plant._accelerations)  # type: ignore[method-assign]
+    plant._tendons = timed("drives (tendons)", plant._tendons)  # type: ignore[method-assign]
+    plant._motor_kick = timed("drives (motors, friction)", plant._motor_kick)  # type: ignore[method-assign]
     plant._keep_closed = timed("loop upkeep (residual, projection)", plant._keep_closed)  # type: ignore[method-assign]
     plant._check_limits = timed("limit checks", plant._check_limits)  # type: ignore[method-assign]
     controller = JointPD(plant)
@@ -78,9 +79,6 @@ def main() -> None:
     plant_module.pin.constraintDynamics = real_constraint_dynamics  # type: ignore[attr-defined]
 
     periods = len(log.t)
-    costs["drives (tendons, friction, motors)"] = (
-        costs.pop("drives + dynamics (accelerations)") - costs["dynamics (constraintDynamics)"]
-    )
     accounted = sum(costs.values())
     costs["rest (integration, DAQ, logging, tips)"] = elapsed - accounted
     print(f"simulated OBR: {seconds:.1f} s of robot time, {periods} control periods, {args.substeps} substeps each")

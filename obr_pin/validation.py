@@ -18,6 +18,10 @@ def finite_vector(value: npt.ArrayLike, size: int, name: str) -> FloatArray:
     Raises:
         InputError: complex, not numbers, of another shape, or not finite (NaN, inf).
     """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (size,):
+        if not np.isfinite(value).all():  # the fast path of the simulator's 1 kHz loop
+            raise InputError(f"{name} must be finite, got {value.tolist()}")
+        return value
     if np.iscomplexobj(value):
         raise InputError(f"{name} must be real, got complex values {np.asarray(value).tolist()}")
     try:

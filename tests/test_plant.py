@@ -54,9 +54,12 @@ def test_friction_levels_off_with_speed(built) -> None:
     w = np.array([0.01, -0.02, 0.5, -3.0, 60.0])
     numeric = (built.friction.torque(w + 1e-7) - built.friction.torque(w - 1e-7)) / 2e-7
     np.testing.assert_allclose(built.friction.slope(w), numeric, rtol=1e-5, atol=1e-9)
-    torque, slope = built.friction.torque_and_slope(w)
-    np.testing.assert_allclose(torque, built.friction.torque(w), rtol=1e-14)  # math vs numpy rounding
-    np.testing.assert_allclose(slope, built.friction.slope(w), rtol=1e-14)
+    # the plant's slip branch is the law without its ramp: equal to it well beyond w_reg
+    fast_w = np.array([0.5, -0.8, 3.0, -20.0, 60.0])
+    levels = [built.friction.axis_level(i, w) for i, w in enumerate(fast_w)]
+    assert np.all(np.abs(fast_w) >= 10 * built.friction.regularisation_speed)  # tanh(10) = 1 - 4e-9
+    np.testing.assert_allclose(np.abs(built.friction.torque(fast_w)), levels, rtol=1e-8)
+    assert all(built.friction.axis_level(i, 0.0) == built.friction.stiction[i, 0] for i in range(5))
 
 
 def test_static_equilibrium_under_gravity_feed_forward(built) -> None:
@@ -171,14 +174,16 @@ def test_log_saves_and_loads(tmp_path, built) -> None:
 
 
 def test_drift_stays_below_a_nanometre_over_a_minute(built) -> None:
-    """60 s of motion (5 deg sines on all axes): the loops never open by 1e-9 m (each integration
-    step drifts by a fraction of that and is pulled back), and every sample starts closed."""
+    """60 s of motion (5 deg sines on all axes): the state's loops never open by 1e-9 m. Each 1 ms
+    step's own error (a few nm, from the ~100 Hz tendon modes: ~dt^3) is pulled back at once by a
+    Newton step whose pseudo-inverse is up to 50 periods old, which leaves ~1e-3 of it."""
     plant = Plant(built, seed=1)
     home = plant.robot.home
     log = plant.run(HoldPD(plant), lambda t: home + np.deg2rad(5) * np.sin(2 * t), 60.0, progress=False, tip_every=1000)
     assert log.metadata["crash"] is None and log.t.size == 60000
-    assert log.metadata["drift_max_m"] < 1e-9
-    assert np.max(np.abs(plant.robot.loop.residual(plant.q))) < 1e-12
+    assert log.metadata["drift_max_m"] < 1e-9  # the state, measured every 10 periods
+    assert log.metadata["step_excursion_max_m"] < 2e-8  # within a step, before the pull-back
+    assert np.max(np.abs(plant.robot.loop.residual(plant.q))) < 1e-10  # the final state
 
 
 def test_the_needle_tip_is_logged(built) -> None:

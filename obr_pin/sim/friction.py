@@ -6,8 +6,10 @@ Per axis and per sign s of the motor speed w [rad/s] (motor side, N m):
 
 Coulomb level F_c, stiction peak F_s (Stribeck speed w_s), and a viscous part F_v that saturates at
 F_v w_sat above w_sat, as the thesis saw (friction "does not keep growing with speed"). The tanh of
-the regularisation speed w_reg replaces sign(w) by a steep, smooth ramp; the plant integrates that
-stiff ramp linearly implicitly (with :meth:`DriveFriction.slope`), so it can stay narrow.
+the regularisation speed w_reg replaces sign(w) by a steep, smooth ramp in :meth:`DriveFriction.torque`
+(the smooth law a compensator or a fit uses). The plant simulates the set-valued law itself (w_reg -> 0:
+true sticking below the stiction level) by time stepping with friction impulses, with
+:meth:`DriveFriction.axis_level` as the slip branch.
 """
 
 from __future__ import annotations
@@ -95,28 +97,22 @@ class DriveFriction:
             + viscous * (1.0 - np.tanh(speed / self.saturation_speed) ** 2)
         )
 
-    def torque_and_slope(self, speed: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(:meth:`torque`, :meth:`slope`) in one pass, on plain floats (the plant's hot path)."""
-        torque, slope = [0.0] * 5, [0.0] * 5
-        regularisation = self.regularisation_speed
-        for i, (w, positive, negative, stribeck, saturation) in enumerate(
-            zip(speed.tolist(), self._by_sign[0], self._by_sign[1], self._stribeck, self._saturation, strict=True)
-        ):
-            coulomb, stiction, viscous = positive if w >= 0.0 else negative
-            bump = math.exp(-((w / stribeck) ** 2))
-            static = coulomb + (stiction - coulomb) * bump
-            ramp = math.tanh(w / regularisation)
-            level = math.tanh(w / saturation)
-            torque[i] = ramp * static + viscous * saturation * level
-            slope[i] = (
-                (1.0 - ramp * ramp) / regularisation * static
-                + ramp * (stiction - coulomb) * bump * (-2.0 * w / (stribeck * stribeck))
-                + viscous * (1.0 - level * level)
-            )
-        return np.array(torque), np.array(slope)
+    def axis_level(self, axis: int, w: float) -> float:
+        """Magnitude [N m] of the friction of axis ``axis`` (0-4) opposing motion in the sign of
+        ``w`` [rad/s, motor side], without the regularising ramp: the set-valued law's slip branch,
+        whose limit at w -> 0 is the stiction level. The plant's time stepping uses it (see
+        ``Plant``); on plain floats, as the plant's hot path wants."""
+        coulomb, stiction, viscous = self._by_sign[0 if w >= 0.0 else 1][axis]
+        speed = abs(w)
+        stribeck, saturation = self._stribeck[axis], self._saturation[axis]
+        return (
+            coulomb
+            + (stiction - coulomb) * math.exp(-((speed / stribeck) ** 2))
+            + viscous * saturation * math.tanh(speed / saturation)
+        )
 
     def __post_init__(self) -> None:
-        # per-axis (F_c, F_s, F_v) for positive and negative speed, as floats, for torque_and_slope
+        # per-axis (F_c, F_s, F_v) for positive and negative speed, as floats, for axis_level
         by_sign = tuple(
             tuple(
                 (float(c), float(s), float(v))

@@ -7,14 +7,23 @@ motor i to link axis i with a link-side torque
     tau_i = k_i (r_i phi_i - theta_i) + c_i (r_i w_i - dtheta_i)
 
 (r the real gear ratio, k, c the tendon's stiffness and damping); the motor obeys
-``J_m dw/dt = u - r tau - f(w)`` with f the drive friction, and the links move by
-``pin.constraintDynamics`` with tau on their actuated joints (loop closures with Baumgarte
-stabilisation). Integration: velocity Verlet (positions to second order, so the loop residual gains no dt^2 term),
-``substeps`` per control period, plus Baumgarte stabilisation in the constraint dynamics. Drift:
-after every integration step the loop residual is measured (the largest is kept in ``drift``) and q
-is pulled back to the loops by one Newton step on the passive joints (a full projection of q and v
-should it ever exceed 1e-9), so the loops never open by more than one step's drift (below 1e-9 m
-over a minute of motion, tested) before they are closed again.
+``J_m dw/dt = u - r tau - f(w)`` with f the drive friction (set-valued at rest: a motor sticks
+while its drive torque stays below stiction), and the links move by ``pin.constraintDynamics``
+with tau on their actuated joints (loop closures with Baumgarte stabilisation).
+
+Integration: velocity Verlet in kick-drift-kick form, ``substeps`` per control period, one
+closed-loop dynamics evaluation per step; friction enters the motors' kicks as impulses (time
+stepping, exact sticking, no stiff regularisation to resolve), which is what lets the step be
+as long as the 1 ms control period (the default; the highest tendon mode, ~130 Hz, is then
+sampled at w dt = 0.8, well inside Verlet's stability limit of 2, and its frequency comes out
+(w dt)^2 / 24 = 3 % high; ``substeps=4`` makes that 0.2 %).
+
+Drift: after every step q is pulled back to the loops by a Newton step on the passive joints,
+using the residual the dynamics call has just computed there (``step_excursion`` keeps the
+largest: one step's own error, a few nm at 1 ms); every 10 periods the state's own loop residual
+is measured by forward kinematics (``drift`` keeps the largest; below 1e-9 m over a minute of
+motion, tested, in practice ~1e-12). The loops therefore never open by more than one step's error,
+and the state a controller or a log sees is closed to far below a nanometre.
 
 The DAQ: motor commands are saturated at the drives' peak torque and applied one sample late (the
 1 kHz loop's delay); the motors' nominal (continuous) torque is a thermal limit, checked on the RMS
@@ -37,6 +46,7 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
 from obr_pin.closed_loop import ClosureBasis
 from obr_pin.errors import InputError, PlantCrashedError
@@ -92,7 +102,7 @@ class Plant:
         *,
         seed: int = 0,
         control_period: float = 1e-3,
-        substeps: int = 2,
+        substeps: int = 1,
         nominal_params: PlantParameters | None = None,
         baumgarte: tuple[float, float] = (400.0, 40.0),
     ) -> None:
@@ -116,6 +126,8 @@ class Plant:
             self._constraints.append(copy)
             self._constraint_data.append(copy.createData())
         pin.initConstraintDynamics(model, self._data, self._constraints, self._constraint_data)
+        # references to the data, in a list: iterating the StdVec itself costs ~5 us a time
+        self._constraint_data_list = [self._constraint_data[i] for i in range(len(self._constraint_data))]
         self._settings = pin.ProximalSettings(1e-12, 1e-8, 3)
         self._axes = self.robot.loop.actuated
         self._tip_frame = model.getFrameId("needle_tip")
@@ -131,6 +143,25 @@ class Plant:
             model.upperPositionLimit[self._passive_index],
         )
         self._theta_limits = (self.robot.theta_lower, self.robot.theta_upper)  # read once: the step is hot
+        # the limit check reads q once: axes then passive joints (all revolute/prismatic: q index = v index)
+        # (q index, lower, upper) on plain floats: a Python loop beats numpy's fancy indexing here
+        self._checked = list(
+            zip(
+                np.concatenate([self._axes, self._passive_index]).tolist(),
+                np.concatenate([self._theta_limits[0], self._passive_limits[0]]).tolist(),
+                np.concatenate([self._theta_limits[1], self._passive_limits[1]]).tolist(),
+                strict=True,
+            )
+        )
+        self._passive_v = self.robot.loop.passive
+        self._pull = np.zeros(model.nv)  # the pull-back step (only its passive entries are written)
+        p = self.params
+        self._drive = (
+            p.gear_ratio.tolist(),
+            p.tendon_stiffness.tolist(),
+            p.tendon_damping.tolist(),
+            p.rotor_inertia.tolist(),
+        )
         self.reset(self._home)
 
     # ------------------------------------------------------------------ state
@@ -144,7 +175,7 @@ class Plant:
         q = robot.complete(theta0)
         theta = q[self._axes].copy()
         self._q, self._v = q, np.zeros(self._model.nv)
-        self._acceleration: tuple[FloatArray, FloatArray, float, float] | None = None
+        self._start: tuple[FloatArray, list[float], float] | None = None  # forces at the current state
         self._closure: ClosureBasis | None = None
         self._closure_tick = 0
         stretch = robot.gravity_torque(theta) / self.params.tendon_stiffness if preload else np.zeros(5)
@@ -156,7 +187,8 @@ class Plant:
         self._zero = self._home / self.params.gear_ratio  # motor angles at the homing pose
         self.time = 0.0
         self._ticks = 0
-        self.drift = 0.0
+        self.drift = 0.0  # largest loop residual of the state between periods [m] (checked every 10)
+        self.step_excursion = 0.0  # largest loop residual within a step, before the pull-back [m]
         self.work_in = 0.0
         self.dissipated = 0.0
         self._crash: str | None = None
@@ -288,88 +320,165 @@ class Plant:
         self._pending = np.clip(command, -peak, peak)  # the drives saturate (flagged in the log)
         self._saturated = np.abs(command) > peak
         self._applied = applied
-        dt = self._substep_dt
-        self._acceleration = None  # the applied torque changed
+        applied_list = applied.tolist()
         for _ in range(self.substeps):
-            self._substep(applied, dt)
-            self._keep_closed()
+            self._substep(applied_list)
         self._ticks += 1
         self.time = self._ticks * self.control_period  # no accumulated rounding
+        if self._ticks % 10 == 0:
+            self._check_closed()
         self._check_limits()
         return self.encoder_angles()
 
-    def _accelerations(
-        self, q: FloatArray, v: FloatArray, motor_angle: FloatArray, motor_speed: FloatArray, torque: FloatArray
-    ):
-        """(link accelerations (nv,), motor accelerations (5,), input power [W], dissipated power [W])."""
-        p = self.params
-        theta, dtheta = q[self._axes], v[self._axes]
-        stretch_rate = p.gear_ratio * motor_speed - dtheta
-        tendon = p.tendon_stiffness * (p.gear_ratio * motor_angle - theta) + p.tendon_damping * stretch_rate
-        friction, slope = p.friction.torque_and_slope(motor_speed)
-        self._torque_full[self._axes] = tendon
-        link = pin.constraintDynamics(
-            self._model, self._data, q, v, self._torque_full, self._constraints, self._constraint_data, self._settings
-        )
-        # friction's zero-speed ramp is stiff (J_m / slope ~ 30 us): linearly implicit over half a step
-        stiff = 0.5 * self._substep_dt * slope
-        motor = (torque - p.gear_ratio * tendon - friction) / (p.rotor_inertia + stiff)
-        power_in = float(torque @ motor_speed)
-        power_lost = float(p.tendon_damping @ stretch_rate**2 + friction @ motor_speed)
-        return link.copy(), motor, power_in, power_lost
+    def _tendons(
+        self, theta: list[float], dtheta: list[float], motor_angle: list[float], motor_speed: list[float]
+    ) -> tuple[list[float], float]:
+        """Link-side tendon torques [N m] and the power their dampers dissipate [W] at a state.
 
-    def _substep(self, torque: FloatArray, dt: float) -> None:
-        """Velocity Verlet with a predicted velocity for the velocity-dependent forces.
+        On plain floats: for 5 axes that is cheaper than numpy's ~1 us a call."""
+        tendon = [0.0] * 5
+        lost = 0.0
+        for i, (r, k, c) in enumerate(zip(*self._drive[:3], strict=True)):
+            rate = r * motor_speed[i] - dtheta[i]
+            tendon[i] = k * (r * motor_angle[i] - theta[i]) + c * rate
+            lost += c * rate * rate
+        return tendon, lost
 
-        Positions advance by dt v + dt^2 a / 2, so the loop residual gains no dt^2 term (J a = -gamma
-        cancels the curvature term); one dynamics evaluation per step, reused as the next step's
-        start. Input and dissipated power are integrated by the trapezoidal rule.
+    def _motor_kick(self, speed: list[float], torque: list[float], tendon: list[float], h: float) -> list[float]:
+        """Motor speeds after a half step ``h`` [s] of command, tendon reaction and friction.
+
+        Friction is set-valued (time stepping with impulses, as in Moreau's sweeping process): the
+        speed the other torques alone would reach is reduced by at most the friction impulse ``h F``
+        (F: the slip level at that speed, the stiction level near rest), and never past zero, so a
+        motor whose drive torque stays below stiction sticks exactly and a moving one cannot be
+        reversed by friction. Updates the input work and the friction dissipation of the kick
+        (the kinetic energy balance J/2 (w1^2 - w0^2) = impulse x mean speed, exactly).
         """
-        if self._acceleration is None:
-            self._acceleration = self._accelerations(self._q, self._v, self._motor_angle, self._motor_speed, torque)
-        link, motor, power_in, power_lost = self._acceleration
-        q = pin.integrate(self._model, self._q, dt * self._v + 0.5 * dt * dt * link)
-        motor_angle = self._motor_angle + dt * self._motor_speed + 0.5 * dt * dt * motor
-        predicted_v, predicted_w = self._v + dt * link, self._motor_speed + dt * motor
-        new = self._accelerations(q, predicted_v, motor_angle, predicted_w, torque)
-        self._v = self._v + 0.5 * dt * (link + new[0])
-        self._motor_speed = self._motor_speed + 0.5 * dt * (motor + new[1])
-        self._q, self._motor_angle = q, motor_angle
-        self.work_in += 0.5 * dt * (power_in + new[2])
-        self.dissipated += 0.5 * dt * (power_lost + new[3])
-        self._acceleration = new
+        friction = self.params.friction
+        after = [0.0] * 5
+        work = lost = 0.0
+        for i, (r, inertia) in enumerate(zip(self._drive[0], self._drive[3], strict=True)):
+            w0 = speed[i]
+            free = w0 + h * (torque[i] - r * tendon[i]) / inertia
+            if free != 0.0:
+                stop = h * friction.axis_level(i, free) / inertia  # speed the friction impulse can take away
+                w1 = free - stop if free > stop else (free + stop if free < -stop else 0.0)
+            else:
+                w1 = 0.0
+            mean = 0.5 * (w0 + w1)
+            work += h * torque[i] * mean
+            lost += inertia * (free - w1) * mean
+            after[i] = w1
+        self.work_in += work
+        self.dissipated += lost
+        return after
+
+    def _link_acceleration(self, q: FloatArray, v: FloatArray, tendon: list[float]) -> FloatArray:
+        """The links' accelerations (nv,) under the tendon torques: closed-loop dynamics (Baumgarte)."""
+        self._torque_full[self._axes] = tendon
+        return pin.constraintDynamics(
+            self._model, self._data, q, v, self._torque_full, self._constraints, self._constraint_data, self._settings
+        ).copy()
+
+    def _substep(self, torque: list[float]) -> None:
+        """One integration step: velocity Verlet in kick-drift-kick form.
+
+        Half kick of the velocities with the forces at the start (links: the accelerations from the
+        closed-loop dynamics; motors: command, tendon and friction, :meth:`_motor_kick`), a drift of
+        the positions over the full step (q by ``pin.integrate``, on the joint manifold), the forces
+        at the new positions, the second half kick. Positions advance by dt v + dt^2 a / 2, so the
+        loop residual gains no dt^2 term (J a = -gamma cancels the curvature term). One dynamics
+        evaluation per step, at the new positions and a predicted end velocity (the tendon dampers
+        and Coriolis forces depend on it; they are not stiff), reused as the next step's start.
+        Tendon damping losses are integrated by the trapezoidal rule.
+        """
+        dt = self._substep_dt
+        h = 0.5 * dt
+        if self._start is None:
+            self._start = self._forces_at(self._q, self._v, self._motor_angle.tolist(), self._motor_speed.tolist())
+        link, tendon, damping_loss = self._start
+        speed0 = self._motor_speed.tolist()
+        half = self._motor_kick(speed0, torque, tendon, h)
+        v_half = self._v + h * link
+        q = pin.integrate(self._model, self._q, dt * v_half)
+        angle = [a + dt * w for a, w in zip(self._motor_angle.tolist(), half, strict=True)]
+        predicted_w = [2.0 * b - a for a, b in zip(speed0, half, strict=True)]
+        end = self._forces_at(q, v_half + h * link, angle, predicted_w)
+        self._v = v_half + h * end[0]
+        self._motor_speed = np.array(self._motor_kick(half, torque, end[1], h))
+        self.dissipated += h * (damping_loss + end[2])
+        self._q, self._motor_angle = q, np.array(angle)
+        self._start = end
+        self._keep_closed()
+
+    def _forces_at(
+        self, q: FloatArray, v: FloatArray, motor_angle: list[float], motor_speed: list[float]
+    ) -> tuple[FloatArray, list[float], float]:
+        """(link accelerations, tendon torques, tendon damping power) at a state."""
+        axes = self._axes
+        tendon, lost = self._tendons(q[axes].tolist(), v[axes].tolist(), motor_angle, motor_speed)
+        return self._link_acceleration(q, v, tendon), tendon, lost
 
     def _keep_closed(self) -> None:
-        """Measure the loop residual; pull q back with one Newton step on the passive joints.
+        """Pull q back to the loops with one Newton step on the passive joints, after every step.
 
-        Called after every integration step. The Newton step uses the pseudo-inverse of the passive
-        constraint block from a recent pose (refreshed every 50 periods): for residuals below a
-        nanometre that converges to rounding, which the next call's measurement confirms. A residual
-        above 1e-9 (a step the pull-back did not absorb) gets a full projection of q and v.
+        The residual at the new q comes for free from the constraint data of the dynamics just
+        evaluated there (its largest value is kept in ``step_excursion``: the integration step's own
+        error, ~dt^3, a few nanometres at 1 ms from the tendon modes near 100 Hz, ~1e-10 m at 0.25 ms).
+        The Newton step uses the pseudo-inverse of the passive constraint block from a recent pose
+        (refreshed every 50 periods, or when :meth:`_check_closed` finds it stale), which contracts
+        the residual by orders of magnitude; the accelerations just computed at the unpulled q differ
+        from those at the pulled one by that relative nanometre. A residual above 1e-6 m (a step the
+        pull-back could not absorb) gets a full projection of q and v instead.
         """
         loop = self.robot.loop
-        residual = loop.residual(self._q)
+        residual = loop.residual_from_constraint_data(self._constraint_data_list)
         size = float(np.max(np.abs(residual)))
-        self.drift = max(self.drift, size)
-        if size <= 1e-12:
+        if size > self.step_excursion:
+            self.step_excursion = size
+        if size <= 1e-13:
             return
-        if size > 1e-9:
+        if size > 1e-6:
             self._q = loop.project(self._q, tol=1e-14)
             self._closure = loop.closure_basis(self._q)
             self._closure_tick = self._ticks
             self._v = self._closure.basis @ self._v[self._axes]
-            self._acceleration = None
+            self._start = None
             return
         if self._closure is None or self._ticks - self._closure_tick >= 50:
-            self._closure = loop.closure_basis(self._q)
-            self._closure_tick = self._ticks
-        step = np.zeros(self._model.nv)
-        step[loop.passive] = -self._closure.pseudo_inverse @ residual
-        self._q = pin.integrate(self._model, self._q, step)
+            self._refresh_closure()
+        assert self._closure is not None
+        self._pull[self._passive_v] = -self._closure.pseudo_inverse @ residual
+        self._q = pin.integrate(self._model, self._q, self._pull)
+
+    def _refresh_closure(self) -> None:
+        self._closure = self.robot.loop.closure_basis(self._q)
+        self._closure_tick = self._ticks
+
+    def _check_closed(self) -> None:
+        """Measure the loop residual of the state itself (forward kinematics; every 10 periods):
+        ``drift`` keeps its largest value. Should the pulled-back state still be open by more than
+        1e-11 m (a stale pseudo-inverse), Newton steps with a fresh one close it."""
+        loop = self.robot.loop
+        for _ in range(3):
+            residual = loop.residual(self._q)
+            size = float(np.max(np.abs(residual)))
+            if size > self.drift:
+                self.drift = size
+            if size <= 1e-11:
+                return
+            self._refresh_closure()
+            assert self._closure is not None
+            self._pull[self._passive_v] = -self._closure.pseudo_inverse @ residual
+            self._q = pin.integrate(self._model, self._q, self._pull)
+            self._start = None
 
     def _check_limits(self) -> None:
         """A mechanical stop reached (an axis, a rhombus opening, a gimbal, the needle's ends) is a crash."""
         q = self._q
+        values = q.tolist()
+        if all(lower <= values[i] <= upper for i, lower, upper in self._checked):
+            return
         theta = q[self._axes]
         lower, upper = self._theta_limits
         for i in range(5):
@@ -435,14 +544,11 @@ class Plant:
         out = stream if stream is not None else sys.stderr
         started = time.perf_counter()
         checkpoint = max(1, round(checkpoint_every / self.control_period))
+        setup = _RunSetup(controller, reference, table, samples, log, nominal_robot, tip_every, checkpoint, save_to)
         try:
-            self._run_loop(
-                _RunSetup(controller, reference, table, samples, log, nominal_robot, tip_every, checkpoint, save_to),
-                encoder,
-                progress,
-                out,
-                started,
-            )
+            # one BLAS thread: threads spinning up for 12 x 10 matrices cost milliseconds on a busy machine
+            with threadpool_limits(1):
+                self._run_loop(setup, encoder, progress, out, started)
         finally:
             if progress:
                 out.write("\n")
@@ -462,6 +568,7 @@ class Plant:
                 "control_period": self.control_period,
                 "substeps": self.substeps,
                 "drift_max_m": self.drift,
+                "step_excursion_max_m": self.step_excursion,
                 "crash": self._crash,
                 "peak_torque": self.params.peak_torque.tolist(),
                 "nominal_torque": self.params.nominal_torque.tolist(),
