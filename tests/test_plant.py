@@ -164,6 +164,7 @@ def test_log_saves_and_loads(tmp_path, built) -> None:
     loaded = Log.load(tmp_path / "run")
     np.testing.assert_array_equal(loaded.theta, log.theta)
     assert loaded.metadata["seed"] == 1 and "tendon k" in loaded.metadata["parameters_text"]
+    assert loaded.metadata["model_overrides"] == dict(built.model_overrides)  # JSON floats round-trip exactly
     (tmp_path / "bad.json").write_text('{"format": "something else"}')
     np.savez(tmp_path / "bad.npz", t=np.zeros(1))
     with pytest.raises(obr_pin.errors.ParameterError, match="not an obr-pin simulation log"):

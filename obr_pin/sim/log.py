@@ -38,7 +38,8 @@ class Log:
         saturated: (N, 5) whether that period's command exceeded the peak torque.
         tip_t, tip_true, tip_measured: (M,) times and (M, 3) needle tips, true and from the encoders
             through the nominal model (NaN where the nominal model cannot close that pose).
-        metadata: parameters, seed, periods, the largest loop-closure drift [m], the crash if any.
+        metadata: parameters (``model_overrides``: the xacro arguments of the simulated robot), seed,
+            periods, the largest loop-closure drift [m], the crash if any.
     """
 
     t: FloatArray

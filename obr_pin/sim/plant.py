@@ -458,6 +458,7 @@ class Plant:
             {
                 "parameters": self.params.name,
                 "parameters_text": self.params.describe(),
+                "model_overrides": dict(self.params.model_overrides),  # the robot, for Viewer.animate's check
                 "seed": self.seed,
                 "control_period": self.control_period,
                 "substeps": self.substeps,
