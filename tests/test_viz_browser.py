@@ -1,0 +1,216 @@
+"""The viewer in a real browser: headless Chromium (the Debian package) draws the robot, moves it the
+right way, and the saved page renders the same from file://, with every non-loopback request blocked.
+
+Without /usr/bin/chromium these tests fail (``.ci/run`` installs it); ``OBR_PIN_SKIP_BROWSER=1``
+skips them on purpose, which ``.ci/run`` never sets.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+import pytest
+from PIL import Image
+
+import obr_pin
+from obr_pin.viz import Viewer
+
+CHROMIUM = Path("/usr/bin/chromium")
+SKIP = "OBR_PIN_SKIP_BROWSER"
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",  # WebGL through SwiftShader: deterministic screenshots
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE localhost , EXCLUDE 127.0.0.1",  # no name resolves: a second fence
+]
+WIDTH, HEIGHT = 800, 600
+FOV_DEG = 75.0  # meshcat's default camera (PerspectiveCamera(75, ...) in its main.min.js)
+CAMERA_POSITION, CAMERA_TARGET = np.array([0.38, -0.08, 0.56]), np.array([0.0, -0.16, 0.14])  # [m, {B}]
+# hues of the xacro materials [deg]: front_blue (0.15, 0.35, 0.85), back_orange, syringe_purple,
+# gimbal_green, needle_red
+HUE = {"front": 223.0, "back": 28.0, "syringe": 283.0, "gimbal": 141.0, "needle": 357.0}
+HOME = np.deg2rad(obr_pin.HOME_DEG)
+SWUNG = np.deg2rad([245.0, 335.0, 0.0, 225.0, 315.0])  # the front rhombus turned 20 deg about its pivot
+
+
+class OfflineGuard:
+    """A route handler that lets loopback, file: and data: requests through and aborts the rest."""
+
+    def __init__(self) -> None:
+        self.blocked: list[str] = []
+        self.allowed: list[str] = []
+
+    def __call__(self, route) -> None:  # playwright.sync_api.Route
+        url = route.request.url
+        if is_local(url):
+            self.allowed.append(url)
+            route.continue_()
+        else:
+            self.blocked.append(url)
+            route.abort()
+
+
+def is_local(url: str) -> bool:
+    parts = urlsplit(url)
+    return parts.scheme in ("file", "data", "blob") or parts.hostname in ("127.0.0.1", "localhost")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    if os.environ.get(SKIP) == "1":
+        pytest.skip(f"{SKIP}=1: browser tests switched off on purpose")
+    if not CHROMIUM.exists():
+        pytest.fail(f"{CHROMIUM} is missing: install the Debian package chromium (.ci/run does) or set {SKIP}=1")
+    from playwright.sync_api import sync_playwright  # the dev extra; never `playwright install`
+
+    with sync_playwright() as playwright:
+        chromium = playwright.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
+
+
+@pytest.fixture()
+def viewer() -> Iterator[Viewer]:
+    """A fresh viewer; its meshcat server is killed whatever the test did."""
+    view = Viewer(obr_pin.load())
+    process = view.meshcat.window.server_proc
+    try:
+        yield view
+    finally:
+        try:
+            view.close()
+        finally:
+            if process is not None and process.poll() is None:
+                process.kill()
+                process.wait(timeout=10)
+
+
+def open_page(browser, url: str, guard: OfflineGuard, sockets: list[str]):
+    page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
+    page.route("**/*", guard)
+    page.on("websocket", lambda socket: sockets.append(socket.url))
+    page.goto(url)
+    return page
+
+
+def settled(page) -> npt.NDArray[np.uint8]:
+    """A screenshot once two in a row, 200 ms apart, are identical (the scene has rendered)."""
+    previous = None
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        page.wait_for_timeout(200)
+        shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
+        if previous is not None and np.array_equal(shot, previous):
+            return shot
+        previous = shot
+    raise AssertionError("the page kept changing for 20 s")
+
+
+def mask(image: npt.NDArray[np.uint8], hue: float) -> npt.NDArray[np.bool_]:
+    """Pixels of a saturated colour within 15 deg of ``hue`` (shading changes value, hardly hue)."""
+    rgb = image.astype(float) / 255.0
+    high, low = rgb.max(axis=2), rgb.min(axis=2)
+    spread = np.maximum(high - low, 1e-9)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    h = np.where(
+        high == r,
+        (60 * (g - b) / spread) % 360,
+        np.where(high == g, 60 * ((b - r) / spread + 2), 60 * ((r - g) / spread + 4)),
+    )
+    saturation = (high - low) / np.maximum(high, 1e-9)
+    return (np.abs((h - hue + 180) % 360 - 180) < 15) & (saturation > 0.5) & (high > 0.2)
+
+
+def centroid(pixels: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    rows, columns = np.nonzero(pixels)
+    return np.array([columns.mean(), rows.mean()])
+
+
+def projected(point: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Pixel (column, row) of a point [m, {B}] through the viewer's camera (a pinhole, y of {B} up)."""
+    forward = (CAMERA_TARGET - CAMERA_POSITION) / np.linalg.norm(CAMERA_TARGET - CAMERA_POSITION)
+    right = np.cross(forward, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = point - CAMERA_POSITION
+    focal = 0.5 * HEIGHT / np.tan(np.deg2rad(FOV_DEG) / 2)  # [px]
+    return np.array([WIDTH / 2 + focal * (d @ right) / (d @ forward), HEIGHT / 2 - focal * (d @ up) / (d @ forward)])
+
+
+def rhombus_centre(robot: obr_pin.Robot, theta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Mean of the centres of the four front link bars [m, {B}] (each bar is centred l_f / 2 along its link)."""
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, robot.complete(theta))
+    bar_centre = np.array([robot.params.l_f / 2, 0.0, 0.0])
+    return np.mean([data.oMf[model.getFrameId(f"front_link{i}")].act(bar_centre) for i in (1, 2, 3, 4)], axis=0)
+
+
+def test_the_robot_is_drawn_moves_the_right_way_and_the_saved_page_matches(
+    browser, viewer: Viewer, tmp_path: Path
+) -> None:
+    guard, sockets = OfflineGuard(), []
+    viewer.set_camera(position=CAMERA_POSITION, target=CAMERA_TARGET)
+    page = open_page(browser, viewer.url, guard, sockets)
+    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    viewer.show(HOME)
+    home = settled(page)
+    viewer.show(SWUNG)
+    swung = settled(page)
+
+    # drawn: every coloured part covers pixels; thresholds are half of what was measured (front 7616, back
+    # 5016, syringe 1174, gimbals 369, needle 225 px at home): a blank page or a wrong camera gives ~0
+    counts = {part: int(mask(home, hue).sum()) for part, hue in HUE.items()}
+    minimum = {"front": 3800, "back": 2500, "syringe": 580, "gimbal": 180, "needle": 110}
+    assert all(counts[part] > minimum[part] for part in HUE), counts
+
+    # moved the right way: the front rhombus swings towards +x of {B}, which this camera shows to the right
+    front_home, front_swung = mask(home, HUE["front"]), mask(swung, HUE["front"])
+    shift = centroid(front_swung) - centroid(front_home)  # [px] measured +30, 0
+    predicted = projected(rhombus_centre(viewer.robot, SWUNG)) - projected(rhombus_centre(viewer.robot, HOME))
+    assert predicted[0] > 20 and abs(predicted[1]) < 3  # +26, -1 px: the expectation itself is a rightward move
+    # 35 %: the mask's centroid is that of the visible pixels (discs, gimbal and needle cover parts of the
+    # bars, and the bars' near faces show), not the projection of the bars' 3-D centroid
+    assert abs(shift[0] - predicted[0]) < 0.35 * predicted[0], (shift, predicted)
+    assert abs(shift[1] - predicted[1]) < 6, (shift, predicted)  # the same, across a 6 px swing of the rows
+    # the back stage did not move: every orange pixel after was orange before (the blue rhombus only hides some)
+    back_home, back_swung = mask(home, HUE["back"]), mask(swung, HUE["back"])
+    assert (back_home & back_swung).sum() >= 0.98 * back_swung.sum()  # 2 %: anti-aliased edges at the new overlap
+
+    # the saved page, opened from file:// with no server behind it, renders the same picture
+    saved = viewer.save_html(tmp_path / "obr.html")
+    viewer.close()  # the page must not need the server
+    offline = open_page(browser, saved.as_uri(), guard, sockets)
+    page_from_file = settled(offline)
+    overlap = (mask(page_from_file, HUE["front"]) & front_swung).sum() / (
+        mask(page_from_file, HUE["front"]) | front_swung
+    ).sum()
+    assert overlap > 0.98, overlap  # measured 1.0 (SwiftShader is deterministic); 2 % for anti-aliasing
+    assert np.abs(page_from_file.astype(int) - swung.astype(int)).mean() < 1.0  # [grey levels] measured 0
+
+    assert guard.blocked == [], guard.blocked
+    assert all(is_local(url) for url in sockets), sockets
+    assert any(url.startswith("http://127.0.0.1") for url in guard.allowed)  # the guard saw the page's requests
+    assert any(url.startswith("file://") for url in guard.allowed)
+
+
+def test_the_guard_blocks_and_reports_a_request_that_leaves_the_machine(browser, viewer: Viewer) -> None:
+    guard, sockets = OfflineGuard(), []
+    page = open_page(browser, viewer.url, guard, sockets)
+    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    outcome = page.evaluate("() => fetch('http://192.0.2.1/probe').then(() => 'loaded', () => 'failed')")
+    assert outcome == "failed" and guard.blocked == ["http://192.0.2.1/probe"]  # TEST-NET-1: never routable
