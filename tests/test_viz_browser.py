@@ -21,6 +21,7 @@ import pytest
 from PIL import Image
 
 import obr_pin
+from obr_pin.sim import Log
 from obr_pin.viz import Viewer
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -214,3 +215,26 @@ def test_the_guard_blocks_and_reports_a_request_that_leaves_the_machine(browser,
     page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
     outcome = page.evaluate("() => fetch('http://192.0.2.1/probe').then(() => 'loaded', () => 'failed')")
     assert outcome == "failed" and guard.blocked == ["http://192.0.2.1/probe"]  # TEST-NET-1: never routable
+
+
+def test_an_animated_run_plays_and_ends_where_the_log_ends(browser, viewer: Viewer) -> None:
+    guard, sockets = OfflineGuard(), []
+    viewer.set_camera(position=CAMERA_POSITION, target=CAMERA_TARGET)
+    page = open_page(browser, viewer.url, guard, sockets)
+    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    viewer.show(SWUNG)
+    swung = mask(settled(page), HUE["front"])
+    viewer.show(HOME)
+    home = mask(settled(page), HUE["front"])
+    # a 0.3 s "run" of the default robot from home to the swung pose (model_overrides {}: the xacro defaults)
+    log = Log.allocate(301, tip_every=1000)
+    log.t[:] = np.arange(301) * 1e-3
+    log.theta[:] = HOME + np.linspace(0.0, 1.0, 301)[:, None] * (SWUNG - HOME)
+    log.metadata["model_overrides"] = {}
+    viewer.animate(log, speed=1.0)
+    page.wait_for_timeout(300)  # the playback is 0.3 s long; settled() then waits for the last frame to stay
+    played = mask(settled(page), HUE["front"])
+    overlap = (played & swung).sum() / (played | swung).sum()
+    assert overlap > 0.98, overlap  # measured 1.0: meshcat holds the last keyframe; 2 % for anti-aliasing
+    assert (home & swung).sum() / (home | swung).sum() < 0.5  # the two poses are far apart: the check can fail
+    assert guard.blocked == [], guard.blocked
