@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import signal
 
 import obr_pin
 from obr_pin.errors import InputError, PlantCrashedError
@@ -254,3 +255,43 @@ def test_motion_capture_noise_and_rate(built) -> None:
     errors = recording.positions["back_base_1"] - truth
     rms = np.sqrt(np.mean(np.sum(errors**2, axis=1)))
     assert 0.5e-3 < rms < 1.6e-3  # 21 samples of a 1 mm RMS process
+
+
+def test_the_simulated_plant_matches_its_linearisation(built) -> None:
+    """A small 1-40 Hz chirp on each motor from rest (frictionless drives): the motor angle of the
+    1 ms simulation follows the continuous linearised model (exact ZOH response, scipy) to 0.5 %
+    RMS. Measured: 0.03-0.19 % (integration error at 1 ms, largest on the back axes, plus the
+    nonlinearity at this amplitude, which grows 100-fold at 10 times the chirp)."""
+    params = built.without_friction()
+    plant = Plant(params, seed=1)
+    home = plant.robot.home
+    hold = params.gear_ratio * plant.robot.gravity_torque(home)
+    linear = plant.linearised()
+    n = 10
+    state = np.block(
+        [
+            [np.zeros((n, n)), np.eye(n)],
+            [-np.linalg.solve(linear.inertia, linear.stiffness), -np.linalg.solve(linear.inertia, linear.damping)],
+        ]
+    )
+    steps = 600
+    t = np.arange(steps) * plant.control_period
+    for axis in range(5):
+        plant.reset(home)
+        plant._pending = hold.copy()  # the DAQ already holds the gravity torque
+        chirp = (1e-4 if axis < 2 else 2e-4) * signal.chirp(t, 1.0, t[-1], 40.0)  # [N m], motor side
+        start = plant.motor_angle
+        simulated = [np.zeros(5)]
+        for k in range(steps - 1):
+            plant.step(hold + chirp[k] * np.eye(5)[axis])
+            simulated.append(plant.motor_angle - start)
+        force = np.zeros((steps, n))
+        force[1:, 5 + axis] = chirp[:-1]  # command k acts during period k + 1 (the DAQ's delay)
+        output = np.zeros((5, 2 * n))
+        output[:, 5:n] = np.eye(5)
+        model = signal.StateSpace(
+            state, np.vstack([np.zeros((n, n)), np.linalg.inv(linear.inertia)]), output, np.zeros((5, n))
+        )
+        _, expected, _ = signal.lsim(model, force, t, interp=False)
+        error = np.array(simulated)[:, axis] - expected[:, axis]
+        assert np.sqrt(np.mean(error**2) / np.mean(expected[:, axis] ** 2)) < 5e-3, axis

@@ -41,7 +41,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol, TextIO
+from typing import Any, NamedTuple, Protocol, TextIO
 
 import numpy as np
 import numpy.typing as npt
@@ -55,7 +55,7 @@ from obr_pin.sim.log import Log
 from obr_pin.sim.parameters import PlantParameters, as_built, nominal
 from obr_pin.validation import finite_vector
 
-__all__ = ["Controller", "Plant"]
+__all__ = ["Controller", "LinearisedPlant", "Plant"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -66,6 +66,15 @@ class Controller(Protocol):
     def update(self, t: float, measured_theta: FloatArray, reference: FloatArray) -> npt.ArrayLike:
         """Motor torques [N m] for time t [s], link angles from the encoders and the reference [rad]."""
         ...
+
+
+class LinearisedPlant(NamedTuple):
+    """``inertia x'' + damping x' + stiffness x = force`` (10 x 10 each; x = link angles, motor
+    angles [rad]; see :meth:`Plant.linearised`)."""
+
+    inertia: FloatArray
+    damping: FloatArray
+    stiffness: FloatArray
 
 
 @dataclass(frozen=True)
@@ -261,25 +270,21 @@ class Plant:
         pin.forwardKinematics(self._model, self._data, self._q)
         return pin.updateFramePlacement(self._model, self._data, self._tip_frame).translation.copy()
 
-    def linearised_frf(
-        self, frequencies: npt.ArrayLike, axis: int, *, theta: npt.ArrayLike | None = None, gravity: bool = True
-    ) -> npt.NDArray[np.complex128]:
-        """Collocated frequency response motor torque -> motor angle of ``axis`` (0-4) [rad/(N m)].
+    def linearised(self, *, theta: npt.ArrayLike | None = None, gravity: bool = True) -> LinearisedPlant:
+        """The plant linearised at rest at ``theta`` [rad] (default home), friction left out.
 
-        The plant linearised at rest at ``theta`` (default home), friction left out, the other
-        motors unforced: links (mass matrix M and, if ``gravity``, gravity's stiffness dG/dtheta)
-        and motors (J_m) coupled by the tendons (k, c). Between the hanging links' pendulum modes
-        (1-3 Hz, gone without gravity) and the first antiresonance sqrt(k / J_link) it is close to a
-        pure inertia, -1 / (J w^2).
+        Coordinates x = (theta - theta0, phi - phi0) (links, then motors; rad), forces
+        (link torques, motor torques) [N m]: ``inertia x'' + damping x' + stiffness x = force``, with
+        the links' mass matrix M and, if ``gravity``, gravity's stiffness dG/dtheta, the motors' J_m,
+        and the tendons (k, c) between r phi and theta.
         """
         p, robot = self.params, self.robot
-        theta0 = robot.home if theta is None else np.asarray(theta, dtype=float)
+        theta0 = robot.home if theta is None else finite_vector(theta, 5, "theta")
         mass = robot.mass_matrix(theta0)
         step = 1e-6
-        gravity_stiffness = (
-            np.zeros((5, 5))
-            if not gravity
-            else np.column_stack(
+        gravity_stiffness = np.zeros((5, 5))
+        if gravity:
+            gravity_stiffness = np.column_stack(
                 [
                     (
                         robot.gravity_torque(theta0 + step * e, check_limits=False)
@@ -289,16 +294,32 @@ class Plant:
                     for e in np.eye(5)
                 ]
             )
-        )
         r, k, c = np.diag(p.gear_ratio), np.diag(p.tendon_stiffness), np.diag(p.tendon_damping)
         inertia = np.block([[mass, np.zeros((5, 5))], [np.zeros((5, 5)), np.diag(p.rotor_inertia)]])
         stiffness = np.block([[gravity_stiffness + k, -k @ r], [-r @ k, r @ k @ r]])
         damping = np.block([[c, -c @ r], [-r @ c, r @ c @ r]])
+        return LinearisedPlant(inertia, damping, stiffness)
+
+    def linearised_frf(
+        self, frequencies: npt.ArrayLike, axis: int, *, theta: npt.ArrayLike | None = None, gravity: bool = True
+    ) -> npt.NDArray[np.complex128]:
+        """Collocated frequency response motor torque -> motor angle of ``axis`` (0-4) [rad/(N m)].
+
+        Of :meth:`linearised` (the other motors unforced). Between the hanging links' pendulum modes
+        (1-3 Hz, gone without gravity) and the first antiresonance sqrt(k / J_link) it is close to a
+        pure inertia, -1 / (J w^2).
+        """
+        if axis not in range(5):
+            raise InputError(f"axis must be 0-4, not {axis}")
+        linear = self.linearised(theta=theta, gravity=gravity)
         force = np.zeros(10)
         force[5 + axis] = 1.0
         omegas = 2 * np.pi * np.asarray(frequencies, dtype=float)
         return np.array(
-            [np.linalg.solve(-(w**2) * inertia + 1j * w * damping + stiffness, force)[5 + axis] for w in omegas]
+            [
+                np.linalg.solve(-(w**2) * linear.inertia + 1j * w * linear.damping + linear.stiffness, force)[5 + axis]
+                for w in omegas
+            ]
         )
 
     # ------------------------------------------------------------------ stepping
