@@ -5,7 +5,7 @@ the drives (tendons, friction, motors), the loop-closure upkeep (residual, proje
 checks, and the rest (DAQ, controller, logging), and a line ``real-time factor: <N>x``.
 Aim (issue 4): >= 20x on one core.
 
-Run:  python benchmarks/plant.py [--seconds 10] [--substeps 2]
+Run:  python benchmarks/plant.py [--seconds 10] [--substeps 1]
 """
 
 from __future__ import annotations
@@ -38,18 +38,26 @@ class JointPD:
         return self.ratio * (self.kp * (reference - theta) - self.kd * rate + self.feed_forward)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seconds", type=float, default=10.0, help="robot time to simulate [s]")
-    parser.add_argument("--substeps", type=int, default=1, help="integration steps per 1 ms period")
-    parser.add_argument("--quick", action="store_true", help="0.2 s (a smoke test, not a measurement)")
-    args = parser.parse_args()
-    seconds = 0.2 if args.quick else args.seconds
+def reference(home: np.ndarray):
+    """5 deg, 0.5 Hz sines on all axes around home [rad]."""
+    return lambda t: home + np.deg2rad(5.0) * np.sin(2 * np.pi * 0.5 * t)
 
-    plant = Plant(seed=0, substeps=args.substeps)
-    home = plant.robot.home
+
+def clean_run(seconds: float, substeps: int) -> tuple[float, float, dict]:
+    """(wall time [s], CPU time [s], log metadata) of one uninstrumented run."""
+    plant = Plant(seed=0, substeps=substeps)
+    controller = JointPD(plant)
+    wall, cpu = time.perf_counter(), time.process_time()
+    log = plant.run(controller, reference(plant.robot.home), seconds, progress=False)
+    return time.perf_counter() - wall, time.process_time() - cpu, log.metadata
+
+
+def breakdown(seconds: float, substeps: int) -> tuple[dict[str, float], float, int]:
+    """Per-part times [s] of one instrumented run (the timers add ~0.3 us a call), its wall time, periods."""
+    plant = Plant(seed=0, substeps=substeps)
     costs: dict[str, float] = defaultdict(float)
     real_constraint_dynamics = pin.constraintDynamics
+    kernels = {name: getattr(plant_module._kernels, name) for name in ("first_half", "tendons", "second_half")}
 
     def timed_constraint_dynamics(*arguments):
         start = time.perf_counter()
@@ -67,26 +75,54 @@ def main() -> None:
         return wrapper
 
     plant_module.pin.constraintDynamics = timed_constraint_dynamics  # type: ignore[attr-defined]
-    plant._tendons = timed("drives (tendons)", plant._tendons)  # type: ignore[method-assign]
-    plant._motor_kick = timed("drives (motors, friction)", plant._motor_kick)  # type: ignore[method-assign]
-    plant._keep_closed = timed("loop upkeep (residual, projection)", plant._keep_closed)  # type: ignore[method-assign]
+    for name, kernel in kernels.items():  # the compiled drive and Verlet arithmetic
+        setattr(plant_module._kernels, name, timed("drives + Verlet (compiled kernels)", kernel))
+    plant._keep_closed = timed("loop upkeep (residual, pull-back)", plant._keep_closed)  # type: ignore[method-assign]
+    plant._check_closed = timed("loop check (every 10 periods)", plant._check_closed)  # type: ignore[method-assign]
     plant._check_limits = timed("limit checks", plant._check_limits)  # type: ignore[method-assign]
+    plant.encoder_angles = timed("encoders", plant.encoder_angles)  # type: ignore[method-assign]
     controller = JointPD(plant)
     controller.update = timed("controller (PD + constant gravity)", controller.update)  # type: ignore[method-assign]
     start = time.perf_counter()
-    log = plant.run(controller, lambda t: home + np.deg2rad(5.0) * np.sin(2 * np.pi * 0.5 * t), seconds, progress=False)
+    try:
+        log = plant.run(controller, reference(plant.robot.home), seconds, progress=False)
+    finally:
+        plant_module.pin.constraintDynamics = real_constraint_dynamics  # type: ignore[attr-defined]
+        for name, kernel in kernels.items():
+            setattr(plant_module._kernels, name, kernel)
     elapsed = time.perf_counter() - start
-    plant_module.pin.constraintDynamics = real_constraint_dynamics  # type: ignore[attr-defined]
+    costs["rest (integration, DAQ, logging, tips)"] = elapsed - sum(costs.values())
+    return costs, elapsed, len(log.t)
 
-    periods = len(log.t)
-    accounted = sum(costs.values())
-    costs["rest (integration, DAQ, logging, tips)"] = elapsed - accounted
-    print(f"simulated OBR: {seconds:.1f} s of robot time, {periods} control periods, {args.substeps} substeps each")
-    for name, value in costs.items():
-        print(f"  {name:42s} {value / periods * 1e6:8.1f} us/period")
-    print(f"  {'total':42s} {elapsed / periods * 1e6:8.1f} us/period")
-    print(f"  drift (largest loop residual within a period): {log.metadata['drift_max_m']:.2e} m")
-    print(f"real-time factor: {seconds / elapsed:.1f}x")
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=10.0, help="robot time to simulate [s]")
+    parser.add_argument("--substeps", type=int, default=1, help="integration steps per 1 ms period")
+    parser.add_argument("--repeat", type=int, default=3, help="clean runs; the best is reported")
+    parser.add_argument("--quick", action="store_true", help="0.2 s, once (a smoke test, not a measurement)")
+    args = parser.parse_args()
+    seconds = 0.2 if args.quick else args.seconds
+    repeat = 1 if args.quick else max(1, args.repeat)
+
+    costs, elapsed, periods = breakdown(min(seconds, 3.0), args.substeps)
+    print(f"per-period cost, instrumented run of {periods} periods, {args.substeps} integration step(s) each:")
+    for name, value in sorted(costs.items(), key=lambda item: -item[1]):
+        print(f"  {name:42s} {value / periods * 1e6:8.1f} us/period  ({value / elapsed:5.1%})")
+    print(f"  {'total (instrumented)':42s} {elapsed / periods * 1e6:8.1f} us/period")
+
+    runs = [clean_run(seconds, args.substeps) for _ in range(repeat)]
+    wall = min(run[0] for run in runs)
+    cpu = min(run[1] for run in runs)
+    metadata = runs[-1][2]
+    print(f"clean runs: {repeat} x {seconds:.1f} s of robot time under the PD, best of them:")
+    print(f"  wall {wall / seconds * 1e3:6.1f} us/period, CPU {cpu / seconds * 1e3:6.1f} us/period")
+    print(f"  loop residual of the state (every 10 periods): {metadata['drift_max_m']:.2e} m")
+    print(f"  largest residual within a step, before the pull-back: {metadata['step_excursion_max_m']:.2e} m")
+    protocol = 5 * 100 * 60.0  # thesis ch. V: 100 frequencies x 60 s, per axis
+    minutes = protocol * wall / seconds / 60
+    print(f"  the thesis identification protocol (5 axes x 100 x 60 s): {minutes:.0f} min at this speed")
+    print(f"real-time factor: {seconds / wall:.1f}x")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.errors import ParameterError
+from obr_pin.sim import _kernels
+
 __all__ = ["DriveFriction"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -47,9 +50,7 @@ class DriveFriction:
     stribeck_speed: FloatArray
     saturation_speed: FloatArray
     regularisation_speed: float = 0.05
-    _by_sign: tuple[tuple[tuple[float, float, float], ...], ...] = field(init=False, repr=False, compare=False)
-    _stribeck: list[float] = field(init=False, repr=False, compare=False)
-    _saturation: list[float] = field(init=False, repr=False, compare=False)
+    _packed: FloatArray = field(init=False, repr=False, compare=False)
 
     @classmethod
     def none(cls) -> DriveFriction:
@@ -100,29 +101,35 @@ class DriveFriction:
     def axis_level(self, axis: int, w: float) -> float:
         """Magnitude [N m] of the friction of axis ``axis`` (0-4) opposing motion in the sign of
         ``w`` [rad/s, motor side], without the regularising ramp: the set-valued law's slip branch,
-        whose limit at w -> 0 is the stiction level. The plant's time stepping uses it (see
-        ``Plant``); on plain floats, as the plant's hot path wants."""
-        coulomb, stiction, viscous = self._by_sign[0 if w >= 0.0 else 1][axis]
-        speed = abs(w)
-        stribeck, saturation = self._stribeck[axis], self._saturation[axis]
-        return (
-            coulomb
-            + (stiction - coulomb) * math.exp(-((speed / stribeck) ** 2))
-            + viscous * saturation * math.tanh(speed / saturation)
-        )
+        whose limit at w -> 0 is the stiction level (the plant's time stepping uses it; one compiled
+        formula, :func:`obr_pin.sim._kernels.slip_level`, serves both)."""
+        return float(_kernels.slip_level(self.packed, axis, float(w)))
+
+    @property
+    def packed(self) -> FloatArray:
+        """The parameters as one (5, 8) table, columns ``obr_pin.sim._kernels.FRICTION_COLUMNS``."""
+        return self._packed
 
     def __post_init__(self) -> None:
-        # per-axis (F_c, F_s, F_v) for positive and negative speed, as floats, for axis_level
-        by_sign = tuple(
-            tuple(
-                (float(c), float(s), float(v))
-                for c, s, v in zip(self.coulomb[:, j], self.stiction[:, j], self.viscous[:, j], strict=True)
-            )
-            for j in (0, 1)
+        for name, shape in (
+            ("coulomb", (5, 2)),
+            ("stiction", (5, 2)),
+            ("viscous", (5, 2)),
+            ("stribeck_speed", (5,)),
+            ("saturation_speed", (5,)),
+        ):
+            value = np.ascontiguousarray(getattr(self, name), dtype=float)
+            if value.shape != shape or not np.all(np.isfinite(value)) or np.any(value < 0.0):
+                raise ParameterError(f"friction {name} must be finite, >= 0 and of shape {shape}, got {value.tolist()}")
+            object.__setattr__(self, name, value)
+        if np.any(self.stribeck_speed <= 0.0) or np.any(self.saturation_speed <= 0.0):
+            raise ParameterError("friction stribeck_speed and saturation_speed must be > 0 [rad/s]")
+        if not (self.regularisation_speed > 0.0 and math.isfinite(self.regularisation_speed)):
+            raise ParameterError(f"regularisation_speed must be > 0 [rad/s], not {self.regularisation_speed}")
+        packed = np.column_stack(
+            [self.coulomb, self.stiction, self.viscous, self.stribeck_speed, self.saturation_speed]
         )
-        object.__setattr__(self, "_by_sign", by_sign)
-        object.__setattr__(self, "_stribeck", [float(v) for v in self.stribeck_speed])
-        object.__setattr__(self, "_saturation", [float(v) for v in self.saturation_speed])
+        object.__setattr__(self, "_packed", np.ascontiguousarray(packed))
 
     def describe(self) -> str:
         """Coulomb levels (+/-) per axis in mN m."""

@@ -49,8 +49,9 @@ import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from obr_pin.closed_loop import ClosureBasis
-from obr_pin.errors import InputError, PlantCrashedError
+from obr_pin.errors import InputError, ObrPinError, PlantCrashedError
 from obr_pin.robot import Robot, load
+from obr_pin.sim import _kernels
 from obr_pin.sim.log import Log
 from obr_pin.sim.parameters import PlantParameters, as_built, nominal
 from obr_pin.validation import finite_vector
@@ -153,23 +154,26 @@ class Plant:
         )
         self._theta_limits = (self.robot.theta_lower, self.robot.theta_upper)  # read once: the step is hot
         # the limit check reads q once: axes then passive joints (all revolute/prismatic: q index = v index)
-        # (q index, lower, upper) on plain floats: a Python loop beats numpy's fancy indexing here
-        self._checked = list(
-            zip(
-                np.concatenate([self._axes, self._passive_index]).tolist(),
-                np.concatenate([self._theta_limits[0], self._passive_limits[0]]).tolist(),
-                np.concatenate([self._theta_limits[1], self._passive_limits[1]]).tolist(),
-                strict=True,
-            )
+        # (q indices, lower, upper) of the stops
+        self._checked = (
+            np.concatenate([self._axes, self._passive_index]).astype(np.int64),
+            np.concatenate([self._theta_limits[0], self._passive_limits[0]]),
+            np.concatenate([self._theta_limits[1], self._passive_limits[1]]),
         )
         self._passive_v = self.robot.loop.passive
+        self._axes = self._axes.astype(np.int64)
+        self._passive_v = self._passive_v.astype(np.int64)
+        self._peak = np.ascontiguousarray(self.params.peak_torque, dtype=float)
+        self._friction = self.params.friction.packed
+        # work rows of a step: links (v_half, displacement, v_predicted), motors (angle, w_half,
+        # w_predicted, tendon at the end)
+        self._work_links = np.zeros((3, model.nv))
+        self._work_motors = np.zeros((4, 5))
         self._pull = np.zeros(model.nv)  # the pull-back step (only its passive entries are written)
         p = self.params
-        self._drive = (
-            p.gear_ratio.tolist(),
-            p.tendon_stiffness.tolist(),
-            p.tendon_damping.tolist(),
-            p.rotor_inertia.tolist(),
+        # rows r, k, c, J_m: the drives' gear ratios, tendon stiffness and damping, rotor inertias
+        self._drive = np.ascontiguousarray(
+            np.vstack([p.gear_ratio, p.tendon_stiffness, p.tendon_damping, p.rotor_inertia]), dtype=float
         )
         self.reset(self._home)
 
@@ -184,13 +188,17 @@ class Plant:
         q = robot.complete(theta0)
         theta = q[self._axes].copy()
         self._q, self._v = q, np.zeros(self._model.nv)
-        self._start: tuple[FloatArray, list[float], float] | None = None  # forces at the current state
+        self._start_valid = False  # whether _link, _tendon, _start_loss hold the forces at the current state
+        self._link = np.zeros(self._model.nv)
+        self._tendon = np.zeros(5)
+        self._start_loss = 0.0
         self._closure: ClosureBasis | None = None
         self._closure_tick = 0
         stretch = robot.gravity_torque(theta) / self.params.tendon_stiffness if preload else np.zeros(5)
         self._motor_angle = (theta + stretch) / self.params.gear_ratio
         self._motor_speed = np.zeros(5)
         self._pending = np.zeros(5)
+        self._pending_spare = np.zeros(5)
         self._applied = np.zeros(5)
         self._saturated = np.zeros(5, dtype=bool)
         self._zero = self._home / self.params.gear_ratio  # motor angles at the homing pose
@@ -198,8 +206,7 @@ class Plant:
         self._ticks = 0
         self.drift = 0.0  # largest loop residual of the state between periods [m] (checked every 10)
         self.step_excursion = 0.0  # largest loop residual within a step, before the pull-back [m]
-        self.work_in = 0.0
-        self.dissipated = 0.0
+        self._energy = np.zeros(3)  # input work, friction loss, tendon damping loss [J]
         self._crash: str | None = None
         self._rng = np.random.default_rng(self.seed)
         return self.encoder_angles()
@@ -235,6 +242,16 @@ class Plant:
         return self._v.copy()
 
     @property
+    def work_in(self) -> float:
+        """Work done by the motor commands since the reset [J]."""
+        return float(self._energy[0])
+
+    @property
+    def dissipated(self) -> float:
+        """Energy dissipated since the reset [J]: friction and tendon damping."""
+        return float(self._energy[1] + self._energy[2])
+
+    @property
     def crashed(self) -> str | None:
         """Why the robot crashed into a mechanical limit, or None."""
         return self._crash
@@ -256,9 +273,12 @@ class Plant:
 
     def encoder_angles(self) -> FloatArray:
         """Encoder readings [rad, motor side, from the homing pose], quantised (and noisy if set)."""
+        if self.params.encoder_noise_counts <= 0.0:
+            angles = np.empty(5)
+            _kernels.encode(self._motor_angle, self._zero, self._count_per_rad, angles)
+            return angles
         counts = np.round((self._motor_angle - self._zero) * self._count_per_rad)
-        if self.params.encoder_noise_counts > 0.0:
-            counts += np.round(self._rng.normal(0.0, self.params.encoder_noise_counts, 5))
+        counts += np.round(self._rng.normal(0.0, self.params.encoder_noise_counts, 5))
         return counts / self._count_per_rad
 
     def measured_theta(self, encoder: FloatArray) -> FloatArray:
@@ -335,15 +355,15 @@ class Plant:
         """
         if self._crash is not None:
             raise PlantCrashedError(f"the robot crashed at t = {self.time:.3f} s and must be reset: {self._crash}")
-        command = _command(motor_torque)
-        peak = self.params.peak_torque
-        applied = self._pending
-        self._pending = np.clip(command, -peak, peak)  # the drives saturate (flagged in the log)
-        self._saturated = np.abs(command) > peak
-        self._applied = applied
-        applied_list = applied.tolist()
+        return self._advance(_command(motor_torque))
+
+    def _advance(self, command: FloatArray) -> FloatArray:
+        """:meth:`step` for a checked command."""
+        applied, pending = self._pending, self._pending_spare
+        _kernels.saturate(command, self._peak, pending, self._saturated)  # the drives saturate (logged)
+        self._pending, self._pending_spare, self._applied = pending, applied, applied
         for _ in range(self.substeps):
-            self._substep(applied_list)
+            self._substep(applied)
         self._ticks += 1
         self.time = self._ticks * self.control_period  # no accumulated rounding
         if self._ticks % 10 == 0:
@@ -351,94 +371,60 @@ class Plant:
         self._check_limits()
         return self.encoder_angles()
 
-    def _tendons(
-        self, theta: list[float], dtheta: list[float], motor_angle: list[float], motor_speed: list[float]
-    ) -> tuple[list[float], float]:
-        """Link-side tendon torques [N m] and the power their dampers dissipate [W] at a state.
-
-        On plain floats: for 5 axes that is cheaper than numpy's ~1 us a call."""
-        tendon = [0.0] * 5
-        lost = 0.0
-        for i, (r, k, c) in enumerate(zip(*self._drive[:3], strict=True)):
-            rate = r * motor_speed[i] - dtheta[i]
-            tendon[i] = k * (r * motor_angle[i] - theta[i]) + c * rate
-            lost += c * rate * rate
-        return tendon, lost
-
-    def _motor_kick(self, speed: list[float], torque: list[float], tendon: list[float], h: float) -> list[float]:
-        """Motor speeds after a half step ``h`` [s] of command, tendon reaction and friction.
-
-        Friction is set-valued (time stepping with impulses, as in Moreau's sweeping process): the
-        speed the other torques alone would reach is reduced by at most the friction impulse ``h F``
-        (F: the slip level at that speed, the stiction level near rest), and never past zero, so a
-        motor whose drive torque stays below stiction sticks exactly and a moving one cannot be
-        reversed by friction. Updates the input work and the friction dissipation of the kick
-        (the kinetic energy balance J/2 (w1^2 - w0^2) = impulse x mean speed, exactly).
-        """
-        friction = self.params.friction
-        after = [0.0] * 5
-        work = lost = 0.0
-        for i, (r, inertia) in enumerate(zip(self._drive[0], self._drive[3], strict=True)):
-            w0 = speed[i]
-            free = w0 + h * (torque[i] - r * tendon[i]) / inertia
-            if free != 0.0:
-                stop = h * friction.axis_level(i, free) / inertia  # speed the friction impulse can take away
-                w1 = free - stop if free > stop else (free + stop if free < -stop else 0.0)
-            else:
-                w1 = 0.0
-            mean = 0.5 * (w0 + w1)
-            work += h * torque[i] * mean
-            lost += inertia * (free - w1) * mean
-            after[i] = w1
-        self.work_in += work
-        self.dissipated += lost
-        return after
-
-    def _link_acceleration(self, q: FloatArray, v: FloatArray, tendon: list[float]) -> FloatArray:
-        """The links' accelerations (nv,) under the tendon torques: closed-loop dynamics (Baumgarte)."""
-        self._torque_full[self._axes] = tendon
+    def _dynamics(self, q: FloatArray, v: FloatArray) -> FloatArray:
+        """The links' accelerations (nv,) under ``self._torque_full`` (the tendon torques on the
+        actuated joints): Pinocchio's closed-loop dynamics with Baumgarte stabilisation."""
         return pin.constraintDynamics(
             self._model, self._data, q, v, self._torque_full, self._constraints, self._constraint_data, self._settings
-        ).copy()
+        )
 
-    def _substep(self, torque: list[float]) -> None:
+    def _substep(self, torque: FloatArray) -> None:
         """One integration step: velocity Verlet in kick-drift-kick form.
 
         Half kick of the velocities with the forces at the start (links: the accelerations from the
-        closed-loop dynamics; motors: command, tendon and friction, :meth:`_motor_kick`), a drift of
-        the positions over the full step (q by ``pin.integrate``, on the joint manifold), the forces
-        at the new positions, the second half kick. Positions advance by dt v + dt^2 a / 2, so the
-        loop residual gains no dt^2 term (J a = -gamma cancels the curvature term). One dynamics
-        evaluation per step, at the new positions and a predicted end velocity (the tendon dampers
-        and Coriolis forces depend on it; they are not stiff), reused as the next step's start.
-        Tendon damping losses are integrated by the trapezoidal rule.
+        closed-loop dynamics; motors: command, tendon and friction), a drift of the positions over
+        the full step (q by ``pin.integrate``, on the joint manifold), the forces at the new
+        positions, the second half kick. Positions advance by dt v + dt^2 a / 2, so the loop residual
+        gains no dt^2 term (J a = -gamma cancels the curvature term). One dynamics evaluation per
+        step, at the new positions and a predicted end velocity (tendon dampers and Coriolis forces
+        depend on it; they are not stiff), reused as the next step's start.
+
+        Friction is set-valued, applied as impulses in the motors' kicks (time stepping, as in
+        Moreau's sweeping process): the speed the other torques alone would reach in the half step
+        is reduced by at most the friction impulse (the slip level at that speed, the stiction level
+        near rest), never past zero, so a motor whose drive torque stays below stiction sticks
+        exactly and friction never reverses a motion. The kicks book the input work and the
+        friction loss exactly (J/2 (w1^2 - w0^2) = impulse x mean speed); tendon damping losses are
+        integrated by the trapezoidal rule. The arithmetic is compiled (:mod:`obr_pin.sim._kernels`).
         """
         dt = self._substep_dt
-        h = 0.5 * dt
-        if self._start is None:
-            self._start = self._forces_at(self._q, self._v, self._motor_angle.tolist(), self._motor_speed.tolist())
-        link, tendon, damping_loss = self._start
-        speed0 = self._motor_speed.tolist()
-        half = self._motor_kick(speed0, torque, tendon, h)
-        v_half = self._v + h * link
-        q = pin.integrate(self._model, self._q, dt * v_half)
-        angle = [a + dt * w for a, w in zip(self._motor_angle.tolist(), half, strict=True)]
-        predicted_w = [2.0 * b - a for a, b in zip(speed0, half, strict=True)]
-        end = self._forces_at(q, v_half + h * link, angle, predicted_w)
-        self._v = v_half + h * end[0]
-        self._motor_speed = np.array(self._motor_kick(half, torque, end[1], h))
-        self.dissipated += h * (damping_loss + end[2])
-        self._q, self._motor_angle = q, np.array(angle)
-        self._start = end
+        drive, friction, links, motors = self._drive, self._friction, self._work_links, self._work_motors
+        if not self._start_valid:
+            self._start_loss = _kernels.tendons(
+                self._q, self._v, self._motor_angle, self._motor_speed, self._axes, drive, self._torque_full,
+                self._tendon,
+            )  # fmt: skip
+            np.copyto(self._link, self._dynamics(self._q, self._v))
+            self._start_valid = True
+        _kernels.first_half(
+            self._v, self._link, self._motor_angle, self._motor_speed, self._tendon, torque, dt, drive, friction,
+            links, motors, self._energy,
+        )  # fmt: skip
+        q = pin.integrate(self._model, self._q, links[1])
+        end_loss = _kernels.tendons(
+            q, links[2], motors[0], motors[2], self._axes, drive, self._torque_full, motors[3]
+        )  # fmt: skip
+        link = self._dynamics(q, links[2])
+        _kernels.second_half(
+            links, link, motors, torque, dt, drive, friction, self._v, self._motor_speed, self._energy
+        )  # fmt: skip
+        self._energy[2] += 0.5 * dt * (self._start_loss + end_loss)
+        np.copyto(self._link, link)
+        np.copyto(self._motor_angle, motors[0])
+        np.copyto(self._tendon, motors[3])
+        self._start_loss = end_loss
+        self._q = q
         self._keep_closed()
-
-    def _forces_at(
-        self, q: FloatArray, v: FloatArray, motor_angle: list[float], motor_speed: list[float]
-    ) -> tuple[FloatArray, list[float], float]:
-        """(link accelerations, tendon torques, tendon damping power) at a state."""
-        axes = self._axes
-        tendon, lost = self._tendons(q[axes].tolist(), v[axes].tolist(), motor_angle, motor_speed)
-        return self._link_acceleration(q, v, tendon), tendon, lost
 
     def _keep_closed(self) -> None:
         """Pull q back to the loops with one Newton step on the passive joints, after every step.
@@ -454,7 +440,7 @@ class Plant:
         """
         loop = self.robot.loop
         residual = loop.residual_from_constraint_data(self._constraint_data_list)
-        size = float(np.max(np.abs(residual)))
+        size = float(np.abs(residual).max())
         if size > self.step_excursion:
             self.step_excursion = size
         if size <= 1e-13:
@@ -464,16 +450,17 @@ class Plant:
             self._closure = loop.closure_basis(self._q)
             self._closure_tick = self._ticks
             self._v = self._closure.basis @ self._v[self._axes]
-            self._start = None
+            self._start_valid = False
             return
         if self._closure is None or self._ticks - self._closure_tick >= 50:
             self._refresh_closure()
         assert self._closure is not None
-        self._pull[self._passive_v] = -self._closure.pseudo_inverse @ residual
+        _kernels.pull_step(residual, self._closure.pseudo_inverse, self._passive_v, self._pull)
         self._q = pin.integrate(self._model, self._q, self._pull)
 
     def _refresh_closure(self) -> None:
-        self._closure = self.robot.loop.closure_basis(self._q)
+        closure = self.robot.loop.closure_basis(self._q)
+        self._closure = closure._replace(pseudo_inverse=np.ascontiguousarray(closure.pseudo_inverse))
         self._closure_tick = self._ticks
 
     def _check_closed(self) -> None:
@@ -490,15 +477,14 @@ class Plant:
                 return
             self._refresh_closure()
             assert self._closure is not None
-            self._pull[self._passive_v] = -self._closure.pseudo_inverse @ residual
+            _kernels.pull_step(residual, self._closure.pseudo_inverse, self._passive_v, self._pull)
             self._q = pin.integrate(self._model, self._q, self._pull)
-            self._start = None
+            self._start_valid = False
 
     def _check_limits(self) -> None:
         """A mechanical stop reached (an axis, a rhombus opening, a gimbal, the needle's ends) is a crash."""
         q = self._q
-        values = q.tolist()
-        if all(lower <= values[i] <= upper for i, lower, upper in self._checked):
+        if _kernels.within(q, *self._checked):
             return
         theta = q[self._axes]
         lower, upper = self._theta_limits
@@ -627,10 +613,10 @@ class Plant:
                 if k % tip_every == 0:
                     try:
                         estimated = nominal_robot.needle_tip(measured, check_limits=False)
-                    except Exception:  # the encoders may show a pose the nominal model cannot close
+                    except ObrPinError:  # the encoders may show a pose the nominal model cannot close
                         estimated = np.full(3, np.nan)
                     log.record_tip(k // tip_every, t, self.needle_tip(), estimated)
-                encoder = self.step(command)
+                encoder = self._advance(command)  # checked above; a crash ends the loop below
                 log.record_applied(k, self._applied, self._saturated)
                 if self._crash is not None:
                     log.truncate(k + 1, crash=self._crash)

@@ -1,0 +1,211 @@
+"""The plant's per-step arithmetic, compiled with numba.
+
+Everything in one integration step except the Pinocchio calls (``constraintDynamics``,
+``integrate``, the constraint data's residual): the motors' kicks with set-valued friction, the
+links' half kicks, the tendon torques, the pull-back step, the DAQ's saturation and the encoders.
+On 5-vectors numpy costs ~1 us a call and plain Python ~0.1 us an operation; a compiled call costs
+~0.3 us, which is what lets the plant run at the real-time factors ``benchmarks/plant.py`` reports.
+The formulas are documented in ``obr_pin.sim.plant`` and ``obr_pin.sim.friction``; the tests pin the
+compiled functions against the plant's physics (equilibrium, power balance, linearisation).
+
+All arrays are float64 (indices int64), written in place where an ``out`` argument is given.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "FRICTION_COLUMNS",
+    "encode",
+    "first_half",
+    "pull_step",
+    "saturate",
+    "second_half",
+    "slip_level",
+    "tendons",
+    "within",
+]
+
+_jit = numba.njit(cache=True, nogil=True)  # compiled once, cached next to this file
+
+
+#: Columns of the packed friction table (5, 8), one row per axis (see ``DriveFriction.packed``).
+FRICTION_COLUMNS = (
+    "coulomb+",
+    "coulomb-",
+    "stiction+",
+    "stiction-",
+    "viscous+",
+    "viscous-",
+    "stribeck_speed",
+    "saturation_speed",
+)
+
+
+@_jit
+def slip_level(friction: np.ndarray, axis: int, w: float) -> float:
+    """Friction magnitude [N m] opposing motion in the sign of ``w`` [rad/s] (thesis ch. V.3 shape):
+    F_c + (F_s - F_c) exp(-(w/w_s)^2) + F_v w_sat tanh(|w| / w_sat), each level per sign of w.
+    ``friction`` is the packed (5, 8) table, columns :data:`FRICTION_COLUMNS`."""
+    side = 0 if w >= 0.0 else 1
+    speed = abs(w)
+    row = friction[axis]
+    coulomb, saturation = row[side], row[7]
+    return (
+        coulomb
+        + (row[2 + side] - coulomb) * math.exp(-((speed / row[6]) ** 2))
+        + row[4 + side] * saturation * math.tanh(speed / saturation)
+    )
+
+
+@_jit
+def _motor_kick(
+    speed: np.ndarray,
+    torque: np.ndarray,
+    tendon: np.ndarray,
+    h: float,
+    drive: np.ndarray,
+    friction: np.ndarray,
+    out: np.ndarray,
+    energy: np.ndarray,
+) -> None:
+    """Motor speeds after a half step h of command, tendon reaction and set-valued friction (see
+    ``Plant._substep``); energy[0] += input work, energy[1] += friction loss [J]."""
+    for i in range(speed.shape[0]):
+        ratio, inertia = drive[0, i], drive[3, i]
+        w0 = speed[i]
+        free = w0 + h * (torque[i] - ratio * tendon[i]) / inertia
+        w1 = 0.0
+        if free != 0.0:
+            stop = h * slip_level(friction, i, free) / inertia  # the speed the friction impulse can take
+            if free > stop:
+                w1 = free - stop
+            elif free < -stop:
+                w1 = free + stop
+        mean = 0.5 * (w0 + w1)
+        energy[0] += h * torque[i] * mean
+        energy[1] += inertia * (free - w1) * mean
+        out[i] = w1
+
+
+@_jit
+def first_half(
+    v: np.ndarray,
+    link: np.ndarray,
+    motor_angle: np.ndarray,
+    motor_speed: np.ndarray,
+    tendon: np.ndarray,
+    torque: np.ndarray,
+    dt: float,
+    drive: np.ndarray,
+    friction: np.ndarray,
+    work_links: np.ndarray,
+    work_motors: np.ndarray,
+    energy: np.ndarray,
+) -> None:
+    """First half kick and the drift. Links (rows of ``work_links``): v_half = v + dt/2 a, the
+    displacement dt v_half, the predicted end velocity v_half + dt/2 a. Motors (rows of
+    ``work_motors``): new angles phi + dt w_half, w_half, the predicted end speed 2 w_half - w."""
+    h = 0.5 * dt
+    for j in range(v.shape[0]):
+        half = v[j] + h * link[j]
+        work_links[0, j] = half
+        work_links[1, j] = dt * half
+        work_links[2, j] = half + h * link[j]
+    _motor_kick(motor_speed, torque, tendon, h, drive, friction, work_motors[1], energy)
+    for i in range(motor_angle.shape[0]):
+        work_motors[0, i] = motor_angle[i] + dt * work_motors[1, i]
+        work_motors[2, i] = 2.0 * work_motors[1, i] - motor_speed[i]
+
+
+@_jit
+def tendons(
+    q: np.ndarray,
+    v: np.ndarray,
+    motor_angle: np.ndarray,
+    motor_speed: np.ndarray,
+    axes: np.ndarray,
+    drive: np.ndarray,
+    joint_torque: np.ndarray,
+    tendon: np.ndarray,
+) -> float:
+    """Tendon torques k (r phi - theta) + c (r w - dtheta) into ``tendon`` and onto the actuated
+    entries of ``joint_torque``; returns the dampers' dissipated power [W]."""
+    lost = 0.0
+    for i in range(axes.shape[0]):
+        j = axes[i]
+        ratio, stiffness, damping = drive[0, i], drive[1, i], drive[2, i]
+        rate = ratio * motor_speed[i] - v[j]
+        tau = stiffness * (ratio * motor_angle[i] - q[j]) + damping * rate
+        tendon[i] = tau
+        joint_torque[j] = tau
+        lost += damping * rate * rate
+    return lost
+
+
+@_jit
+def second_half(
+    work_links: np.ndarray,
+    link: np.ndarray,
+    work_motors: np.ndarray,
+    torque: np.ndarray,
+    dt: float,
+    drive: np.ndarray,
+    friction: np.ndarray,
+    v_out: np.ndarray,
+    w_out: np.ndarray,
+    energy: np.ndarray,
+) -> None:
+    """Second half kick: links v = v_half + dt/2 a(end); motors kicked from w_half with the tendon
+    torques at the end (row 3 of ``work_motors``)."""
+    h = 0.5 * dt
+    for j in range(v_out.shape[0]):
+        v_out[j] = work_links[0, j] + h * link[j]
+    _motor_kick(work_motors[1], torque, work_motors[3], h, drive, friction, w_out, energy)
+
+
+@_jit
+def pull_step(residual: np.ndarray, pseudo_inverse: np.ndarray, passive: np.ndarray, step: np.ndarray) -> None:
+    """The Newton pull-back: step[passive] = -pinv(J_passive) residual (other entries untouched)."""
+    for a in range(passive.shape[0]):
+        total = 0.0
+        for b in range(residual.shape[0]):
+            total += pseudo_inverse[a, b] * residual[b]
+        step[passive[a]] = -total
+
+
+@_jit
+def saturate(command: np.ndarray, peak: np.ndarray, applied: np.ndarray, saturated: np.ndarray) -> None:
+    """The drives' saturation at +-peak [N m] into ``applied``; ``saturated`` flags the clipped axes."""
+    for i in range(command.shape[0]):
+        value = command[i]
+        if value > peak[i]:
+            applied[i] = peak[i]
+            saturated[i] = True
+        elif value < -peak[i]:
+            applied[i] = -peak[i]
+            saturated[i] = True
+        else:
+            applied[i] = value
+            saturated[i] = False
+
+
+@_jit
+def encode(motor_angle: np.ndarray, zero: np.ndarray, counts_per_rad: float, out: np.ndarray) -> None:
+    """Encoder counts from the homing pose, rounded half to even as numpy does, back in rad."""
+    for i in range(motor_angle.shape[0]):
+        out[i] = np.round((motor_angle[i] - zero[i]) * counts_per_rad) / counts_per_rad
+
+
+@_jit
+def within(q: np.ndarray, index: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether every q[index[k]] lies in [lower[k], upper[k]] (False for NaN)."""
+    for k in range(index.shape[0]):
+        value = q[index[k]]
+        if not (lower[k] <= value <= upper[k]):
+            return False
+    return True
