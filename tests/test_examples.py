@@ -64,8 +64,11 @@ def test_design_report_quick(tmp_path: Path) -> None:
         "torques.png",
         "workspace.txt",
         "workspace.png",
+        "workspace_slices.png",
+        "workspace_convergence.png",
         "dexterity.png",
         "report.md",
     ):
         assert (tmp_path / name).stat().st_size > 0, name
-    assert "l_f" in output and "cube side" in (tmp_path / "workspace.txt").read_text()
+    workspace = (tmp_path / "workspace.txt").read_text()
+    assert "l_f" in output and "cube side" in workspace and "Coarsest step" in workspace
