@@ -62,7 +62,7 @@ def main() -> None:
         sweep_1deg = seconds
         print(
             f"  {step:4.0f} deg grid: {poses:12.3e} poses: EXTRAPOLATED {seconds / 3600:7.2f} h vectorised, "
-            f"{poses * pinocchio_us * 1e-6 / 86400:7.0f} days with Pinocchio"
+            f"{poses * pinocchio_us * 1e-6 / 86400:7.1f} days with Pinocchio"
         )
 
     assert cloud is not None

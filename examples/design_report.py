@@ -139,7 +139,7 @@ def workspace_section(robot: obr_pin.Robot, out: Path, *, quick: bool, overrides
     deviations = [np.nanmax(np.abs(row.radii - finest.radii)) for row in rows]
     lines += [
         "# 3. grid study: theta1, theta2 on a grid of the front step, the back axes and the insertion exact (the",
-        "# reduced sweep); cube side at the centre above (bisected to 1 mm, faces at"
+        "# reduced sweep); cube side at the centre above (bisected from 0 to 1 mm, so up to 1 mm below it; faces at"
         f" {5 if quick else 2} mm) and the workspace boundary along {len(finest.radii)} rays from it",
         f"{'front step [deg]':>16s} {'cube side [mm]':>15s} {'boundary: max |dr| [mm]':>24s} {'median |dr| [mm]':>17s}"
         f" {'time [s]':>9s}",
