@@ -86,9 +86,29 @@ def test_power_balance(built) -> None:
     for k in range(1000):
         plant.step(hold + 0.01 * np.sin(2 * np.pi * 3 * k * 1e-3) * np.array([1, -1, 1, 1, -1]))
     balance = plant.work_in - (plant.energy() - start) - plant.dissipated
-    # velocity Verlet and the trapezoidal power integrals at 0.5 ms: ~4e-4 of the work done
+    # velocity Verlet at 1 ms, friction impulses booked exactly, tendon damping by the trapezoidal
+    # rule: measured 6.9e-4 of the work done (2.0e-4 with 2 steps a period, 4.3e-5 with 4)
     assert abs(balance) < 2e-3 * abs(plant.work_in)
     assert plant.dissipated > 0.1 * plant.work_in
+
+
+def test_friction_sticks_below_stiction_and_slips_above(built) -> None:
+    """Set-valued friction: a motor whose extra torque stays below its stiction level does not
+    move at all (exact sticking, not a slow creep), one above it accelerates; the other motors,
+    loaded only through the links, stay stuck."""
+    plant = Plant(built, seed=1)
+    home = plant.robot.home
+    hold = built.gear_ratio * plant.robot.gravity_torque(home)
+    for fraction, moves in ((0.8, False), (1.3, True)):
+        plant.reset(home)
+        plant._pending = hold.copy()  # the DAQ already holds the gravity torque
+        start = plant.motor_angle
+        push = hold + fraction * built.friction.stiction[0, 0] * np.eye(5)[0]
+        for _ in range(200):
+            plant.step(push)
+        moved = plant.motor_angle - start
+        assert np.all(moved[1:] == 0.0)
+        assert (moved[0] > 0.1) if moves else (moved[0] == 0.0)
 
 
 def test_linearised_tendon_resonances_are_where_chosen(built) -> None:
