@@ -102,7 +102,7 @@ class Plant:
         nominal_params: what the software believes (gear ratios for the encoder conversion,
             default :func:`nominal`).
         baumgarte: (Kp [1/s^2], Kd [1/s]) of the loop-closure stabilisation (chosen: a critically
-            damped 20 rad/s correction, slow against the 0.5 ms step; the per-step Newton pull-back
+            damped 20 rad/s correction, slow against the 1 ms step; the per-step Newton pull-back
             does the real work).
     """
 
