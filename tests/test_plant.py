@@ -315,3 +315,20 @@ def test_the_simulated_plant_matches_its_linearisation(built) -> None:
         _, expected, _ = signal.lsim(model, force, t, interp=False)
         error = np.array(simulated)[:, axis] - expected[:, axis]
         assert np.sqrt(np.mean(error**2) / np.mean(expected[:, axis] ** 2)) < 5e-3, axis
+
+
+def test_the_plant_reads_the_loop_residual_as_the_model_defines_it(built) -> None:
+    """The compiled residual from the constraint data equals ClosedLoopModel.residual, off the loops."""
+    plant = Plant(built, seed=1)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = plant.q + rng.normal(0.0, 1e-4, plant.q.size)
+        plant._dynamics(q, rng.normal(0.0, 0.1, plant.v.size))
+        plant._keep_closed()
+        np.testing.assert_allclose(plant._residual, plant.robot.loop.residual(q), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            plant._residual,
+            plant.robot.loop.residual_from_constraint_data(plant._constraint_data_list),
+            rtol=0,
+            atol=1e-15,
+        )

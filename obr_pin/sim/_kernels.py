@@ -22,6 +22,7 @@ __all__ = [
     "FRICTION_COLUMNS",
     "encode",
     "first_half",
+    "loop_residual",
     "pull_step",
     "saturate",
     "second_half",
@@ -169,13 +170,45 @@ def second_half(
 
 
 @_jit
-def pull_step(residual: np.ndarray, pseudo_inverse: np.ndarray, passive: np.ndarray, step: np.ndarray) -> None:
-    """The Newton pull-back: step[passive] = -pinv(J_passive) residual (other entries untouched)."""
+def pull_step(residual: np.ndarray, pseudo_inverse: np.ndarray, passive: np.ndarray, step: np.ndarray) -> float:
+    """The Newton pull-back: step[passive] = -pinv(J_passive) residual (other entries untouched);
+    returns max |residual| (NaN if it has one)."""
+    size = 0.0
+    for b in range(residual.shape[0]):
+        value = abs(residual[b])
+        if value > size or value != value:
+            size = value
     for a in range(passive.shape[0]):
         total = 0.0
         for b in range(residual.shape[0]):
             total += pseudo_inverse[a, b] * residual[b]
         step[passive[a]] = -total
+    return size
+
+
+@_jit
+def loop_residual(
+    point_rotation_a: np.ndarray,
+    point_error_a: np.ndarray,
+    point_rotation_b: np.ndarray,
+    point_error_b: np.ndarray,
+    weld_error: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """OBR's loop residual (12,) in :meth:`ClosedLoopModel.residual`'s convention from Pinocchio's
+    constraint data (LOCAL constraints, after ``constraintDynamics``): the two point gaps in the
+    world, p2 - p1 = -R1 e (e: the local ``contact_placement_error``), then the weld's
+    log6(c1Mc2) = -e."""
+    for i in range(3):
+        total_a = 0.0
+        total_b = 0.0
+        for j in range(3):
+            total_a += point_rotation_a[i, j] * point_error_a[j]
+            total_b += point_rotation_b[i, j] * point_error_b[j]
+        out[i] = -total_a
+        out[3 + i] = -total_b
+    for i in range(6):
+        out[6 + i] = -weld_error[i]
 
 
 @_jit

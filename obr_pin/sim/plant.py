@@ -49,7 +49,7 @@ import pinocchio as pin
 from threadpoolctl import threadpool_limits
 
 from obr_pin.closed_loop import ClosureBasis
-from obr_pin.errors import InputError, ObrPinError, PlantCrashedError
+from obr_pin.errors import InputError, ModelError, ObrPinError, PlantCrashedError
 from obr_pin.robot import Robot, load
 from obr_pin.sim import _kernels
 from obr_pin.sim.log import Log
@@ -138,6 +138,11 @@ class Plant:
         pin.initConstraintDynamics(model, self._data, self._constraints, self._constraint_data)
         # references to the data, in a list: iterating the StdVec itself costs ~5 us a time
         self._constraint_data_list = [self._constraint_data[i] for i in range(len(self._constraint_data))]
+        layout = [(c.type, c.reference_frame) for c in self._constraints]
+        local = pin.ReferenceFrame.LOCAL
+        if layout != [(pin.ContactType.CONTACT_3D, local)] * 2 + [(pin.ContactType.CONTACT_6D, local)]:
+            raise ModelError(f"the plant expects OBR's loops (two LOCAL points, one LOCAL weld), not {layout}")
+        self._residual = np.zeros(12)
         self._settings = pin.ProximalSettings(1e-12, 1e-8, 3)
         self._axes = self.robot.loop.actuated
         self._tip_frame = model.getFrameId("needle_tip")
@@ -439,23 +444,30 @@ class Plant:
         pull-back could not absorb) gets a full projection of q and v instead.
         """
         loop = self.robot.loop
-        residual = loop.residual_from_constraint_data(self._constraint_data_list)
-        size = float(np.abs(residual).max())
+        front, back, needle = self._constraint_data_list
+        residual = self._residual  # = loop.residual_from_constraint_data(...), without numpy's overhead (tested)
+        _kernels.loop_residual(
+            front.oMc1.rotation, front.contact_placement_error.linear, back.oMc1.rotation,
+            back.contact_placement_error.linear, needle.contact_placement_error.vector, residual,
+        )  # fmt: skip
+        if self._closure is None or self._ticks - self._closure_tick >= 50:
+            self._refresh_closure()
+        assert self._closure is not None
+        size = _kernels.pull_step(residual, self._closure.pseudo_inverse, self._passive_v, self._pull)
         if size > self.step_excursion:
             self.step_excursion = size
         if size <= 1e-13:
             return
+        if not math.isfinite(size):
+            self._crash = "the simulation diverged: the loop residual is not finite"
+            return
         if size > 1e-6:
             self._q = loop.project(self._q, tol=1e-14)
-            self._closure = loop.closure_basis(self._q)
-            self._closure_tick = self._ticks
+            self._refresh_closure()
+            assert self._closure is not None
             self._v = self._closure.basis @ self._v[self._axes]
             self._start_valid = False
             return
-        if self._closure is None or self._ticks - self._closure_tick >= 50:
-            self._refresh_closure()
-        assert self._closure is not None
-        _kernels.pull_step(residual, self._closure.pseudo_inverse, self._passive_v, self._pull)
         self._q = pin.integrate(self._model, self._q, self._pull)
 
     def _refresh_closure(self) -> None:
@@ -466,14 +478,14 @@ class Plant:
     def _check_closed(self) -> None:
         """Measure the loop residual of the state itself (forward kinematics; every 10 periods):
         ``drift`` keeps its largest value. Should the pulled-back state still be open by more than
-        1e-11 m (a stale pseudo-inverse), Newton steps with a fresh one close it."""
+        1e-10 m (a stale pseudo-inverse), Newton steps with a fresh one close it."""
         loop = self.robot.loop
         for _ in range(3):
             residual = loop.residual(self._q)
             size = float(np.max(np.abs(residual)))
             if size > self.drift:
                 self.drift = size
-            if size <= 1e-11:
+            if size <= 1e-10:
                 return
             self._refresh_closure()
             assert self._closure is not None
