@@ -39,7 +39,9 @@ class Log:
         tip_t, tip_true, tip_measured: (M,) times and (M, 3) needle tips, true and from the encoders
             through the nominal model (NaN where the nominal model cannot close that pose).
         metadata: parameters (``model_overrides``: the xacro arguments of the simulated robot), seed,
-            periods, the largest loop-closure drift [m], the crash if any.
+            periods, ``drift_max_m`` (the state's largest loop residual, checked every 10
+            periods) and ``step_excursion_max_m`` (the largest within an integration step, before
+            the pull-back) [m], the crash if any.
     """
 
     t: FloatArray
