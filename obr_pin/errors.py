@@ -17,6 +17,7 @@ __all__ = [
     "PlantCrashedError",
     "SingularityError",
     "UnreachableError",
+    "ViewerError",
 ]
 
 
@@ -58,3 +59,7 @@ class ConvergenceError(ObrPinError):
 
 class PlantCrashedError(ObrPinError):
     """The simulated robot hit a mechanical stop; it must be reset before it can step again."""
+
+
+class ViewerError(ObrPinError, ConnectionError):
+    """The meshcat server behind a viewer exited or stopped answering; the viewer cannot be used again."""

@@ -18,7 +18,13 @@ Display frame: the model is y-up (the thesis frames: {B} has y up, gravity along
 draws z-up, so the robot's root node ``/meshcat/obr`` is rotated by +90 deg about x
 (``DISPLAY_FROM_MODEL``: model y -> display z, model z -> display -y) and shifted so that the
 camera's target is at the display origin (see :meth:`Viewer.set_camera`); everything the viewer
-draws (robot, frames, target) sits under that node and takes model coordinates.
+draws (robot, frame axes, target) sits under that node and takes model coordinates. The frame
+axes are under ``obr/axes``, not Pinocchio's ``obr/frames`` group, which ``loadViewerModel`` hides.
+
+The server: meshcat's own (``meshcat.servers.zmqserver``), whose web server listens on all network
+interfaces (port 7000 or the next free one). Every request to it waits at most ``timeout`` seconds
+for the answer; a server that exited or stopped answering raises :class:`~obr_pin.errors.ViewerError`
+and leaves the viewer unusable (a ZeroMQ REQ socket that missed a reply cannot send again).
 """
 
 from __future__ import annotations
@@ -27,9 +33,12 @@ import contextlib
 import io
 import logging
 import math
+import numbers
+import operator
 import os
 import subprocess
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -45,7 +54,7 @@ from meshcat.animation import Animation
 from pinocchio.visualize import MeshcatVisualizer
 
 from obr_pin import description
-from obr_pin.errors import InputError, ModelError, ParameterError
+from obr_pin.errors import InputError, ModelError, ParameterError, ViewerError
 from obr_pin.io import write_text_atomic
 from obr_pin.robot import Robot
 from obr_pin.sim.log import Log
@@ -66,6 +75,7 @@ FRAME_GROUPS: dict[str, tuple[str, ...]] = {
 }
 _ROOT = "obr"
 _CAMERA = "/Cameras/default"
+_AXES = f"{_ROOT}/axes"  # not Pinocchio's f"{_ROOT}/frames", which loadViewerModel hides
 _CAMERA_OBJECT = "/Cameras/default/rotated/<object>"
 #: Default view [m, {B}]: the robot's middle seen from the front right, a little above.
 _CAMERA_TARGET = (0.0, -0.16, 0.14)
@@ -76,6 +86,10 @@ _LINE_COLOUR = 0x00C8FF  # cyan
 _UNIT_TOL = 1e-9  # [-] a direction this far from unit norm is a mistake, as in Robot.inverse_kinematics
 _PROBE_MS = 2000  # [ms] how long an existing meshcat server has to answer
 _ARGUMENT_RTOL = 1e-12  # logs store parameters as JSON floats, which round-trip exactly
+#: Units of the xacro arguments that change what is drawn (lengths, angles); the others (densities,
+#: masses, inertias, gear ratios, torques) change only the dynamics of a run.
+_GEOMETRIC_UNITS = ("m", "rad")
+_SHOWN_DIFFERENCES = 6  # arguments named in full in a "different robot" message
 
 
 class Viewer:
@@ -87,14 +101,19 @@ class Viewer:
             starting one; the viewer then leaves that server running on :meth:`close`.
         frames: frames to draw from the start (see :meth:`show_frames`).
         axis_length: length of the drawn frame axes [m].
+        timeout: how long each request to the meshcat server may take [s]; the server answers
+            in milliseconds, the whole saved page in under a second.
 
     Nothing blocks: the server runs in its own process and the page at :attr:`url` connects
-    whenever a browser opens it. Use it as a context manager, or call :meth:`close`, to stop the
-    server it started.
+    whenever a browser opens it (meshcat's web server listens on all interfaces, so others on
+    the network can open it too). Keep the viewer in a variable for interactive use; a ``with``
+    block (or :meth:`close`) stops the server it started.
 
     Raises:
-        InputError: ``robot`` is not a :class:`~obr_pin.robot.Robot`, an unknown frame, a
-            non-positive axis length, or no meshcat server answers at ``zmq_url``.
+        InputError: ``robot`` is not a :class:`~obr_pin.robot.Robot`, an unknown frame, an
+            axis length or timeout that is not a positive number, or no meshcat server answers
+            at ``zmq_url``.
+        ViewerError: the server stopped answering while the scene was being built.
     """
 
     def __init__(
@@ -104,21 +123,28 @@ class Viewer:
         zmq_url: str | None = None,
         frames: Iterable[str] = (),
         axis_length: float = 0.05,
+        timeout: float = 5.0,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InputError(f"Viewer needs an obr_pin.Robot (obr_pin.load()), not {type(robot).__name__}")
-        if not (isinstance(axis_length, int | float) and math.isfinite(axis_length) and axis_length > 0):
-            raise InputError(f"axis_length must be a positive length in metres, not {axis_length!r}")
+        self._axis_length = _positive(axis_length, "axis_length", "a length in metres")
+        self._timeout = _positive(timeout, "timeout", "a time in seconds")
         if zmq_url is not None:
             _probe(zmq_url)
         self.robot = robot
-        self._axis_length = float(axis_length)
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL; a library logs it
             self._vis = meshcat.Visualizer(zmq_url=zmq_url)
         self._server: subprocess.Popen[bytes] | None = self._vis.window.server_proc
         self._closed = False
+        self._broken: str | None = None  # why the server connection is unusable
+        self._animated = False  # the scene holds an animation, which a newly opened page replays
+        socket = self._vis.window.zmq_socket
+        socket.setsockopt(zmq.RCVTIMEO, max(1, round(self._timeout * 1000)))  # [ms]
+        socket.setsockopt(zmq.SNDTIMEO, max(1, round(self._timeout * 1000)))
+        socket.setsockopt(zmq.LINGER, 0)
         try:
-            self._build_scene(frames)
+            with self._talking():
+                self._build_scene(frames)
         except BaseException:
             self.close()  # a server that nobody holds would live until the interpreter exits
             raise
@@ -142,9 +168,9 @@ class Viewer:
         self._vis["/Background"].set_property("bottom_color", list(_BACKGROUND[1]))
         self._frames: dict[str, int] = {}  # shown frame name -> frame id
         self._drawn: set[str] = set()  # frames with a meshcat object
-        self.set_camera(position=_CAMERA_POSITION, target=_CAMERA_TARGET)
+        self._set_camera(_CAMERA_POSITION, _CAMERA_TARGET)
         self._q = robot.complete(robot.home)
-        self.show_frames(frames)
+        self._show_frames(frames, visible=True)
         self._send(self._vis, self._placements(self._q))
 
     # ------------------------------------------------------------------ properties
@@ -172,30 +198,57 @@ class Viewer:
     def show(self, theta: npt.ArrayLike, *, check_limits: bool = True) -> FloatArray:
         """Draw the robot at actuated angles ``theta`` (n,) [rad]; returns the full q (nq,).
 
-        The passive joints come from :meth:`Robot.complete`, so the loops are closed.
+        The passive joints come from :meth:`Robot.complete`, so the loops are closed. An animation
+        sent by :meth:`animate` is removed from the scene, so that a page opened later and
+        :meth:`save_html` show this pose, not the animation's last one.
+
+        Args:
+            theta: actuated angles (n,) [rad].
+            check_limits: refuse angles beyond a joint limit (``JointLimitError``); False draws
+                them anyway (a run that pressed against a stop).
 
         Raises:
-            InputError: theta of the wrong shape or not finite; and whatever ``complete`` raises
-                (SingularityError, JointLimitError, NeedleDisengagedError).
+            InputError: theta of the wrong shape or not finite, check_limits not a bool; and
+                whatever ``complete`` raises (SingularityError, JointLimitError,
+                NeedleDisengagedError).
+            ViewerError: the meshcat server exited or stopped answering.
         """
-        self._require_open()
-        q = self.robot.complete(theta, check_limits=check_limits)
-        self._send(self._vis, self._placements(q))
-        self._q = q
-        return q.copy()
+        with self._talking():
+            q = self.robot.complete(theta, check_limits=_flag(check_limits, "check_limits"))
+            if self._animated:  # an empty animation replaces the stored one
+                self._vis.set_animation(Animation(), play=False)
+                self._animated = False
+            self._send(self._vis, self._placements(q))
+            self._q = q
+            return q.copy()
 
     def show_frames(self, names: str | Iterable[str], *, visible: bool = True) -> None:
         """Draw (or hide, ``visible=False``) frame axes: x red, y green, z blue.
 
         Args:
-            names: frame names of the model, or the groups ``"stage_bases"`` (``back_base``,
-                ``front_base``), ``"end_effectors"`` (the gimbal centres) and ``"needle_tip"``.
+            names: a frame name of the model or an iterable of them, or the groups
+                ``"stage_bases"`` (``back_base``, ``front_base``), ``"end_effectors"`` (the gimbal
+                centres) and ``"needle_tip"``.
+            visible: True draws them, False hides them.
 
         Raises:
-            InputError: a name that is neither a group nor a frame of this robot.
+            InputError: names not a string or an iterable of strings, a name that is neither a
+                group nor a frame of this robot, visible not a bool.
+            ViewerError: the meshcat server exited or stopped answering.
         """
-        self._require_open()
-        wanted = [names] if isinstance(names, str) else list(names)
+        with self._talking():
+            self._show_frames(names, visible=_flag(visible, "visible"))
+
+    def _show_frames(self, names: str | Iterable[str], *, visible: bool) -> None:
+        if isinstance(names, str):
+            wanted: list[object] = [names]
+        else:
+            try:
+                wanted = list(names)
+            except TypeError:
+                raise InputError(
+                    f"show_frames needs a frame name or an iterable of frame names, not {type(names).__name__}"
+                ) from None
         resolved: list[str] = []
         for name in wanted:
             members = FRAME_GROUPS.get(name, (name,)) if isinstance(name, str) else (name,)
@@ -207,7 +260,7 @@ class Viewer:
                     )
                 resolved.append(member)
         for name in resolved:
-            path = f"{_ROOT}/frames/{name}"
+            path = f"{_AXES}/{name}"
             if visible and name not in self._drawn:
                 self._vis[path].set_object(mg.triad(self._axis_length))
                 self._drawn.add(name)
@@ -226,17 +279,20 @@ class Viewer:
         (default the needle length ``l_n``). One target at a time; :meth:`clear_target` removes it.
 
         Raises:
-            InputError: tip or direction not (3,) finite, direction not unit, length not positive.
+            InputError: tip or direction not (3,) finite, direction not unit, length not a
+                positive number.
+            ViewerError: the meshcat server exited or stopped answering.
         """
-        self._require_open()
+        with self._talking():
+            self._set_target(tip, direction, length)
+
+    def _set_target(self, tip: npt.ArrayLike, direction: npt.ArrayLike, length: float | None) -> None:
         tip = finite_vector(tip, 3, "tip")
         direction = finite_vector(direction, 3, "direction")
         norm = float(np.linalg.norm(direction))
         if abs(norm - 1.0) > _UNIT_TOL:
             raise InputError(f"direction must be a unit vector, its norm is {norm:.12g}; normalise it first")
-        rod = self.robot.params.l_n if length is None else length
-        if not (isinstance(rod, int | float) and math.isfinite(rod) and rod > 0):
-            raise InputError(f"length must be a positive length in metres, not {rod!r}")
+        rod = self.robot.params.l_n if length is None else _positive(length, "length", "a length in metres")
         self._vis[f"{_ROOT}/target/tip"].set_object(mg.Sphere(0.004), mg.MeshLambertMaterial(color=_TARGET_COLOUR))
         self._vis[f"{_ROOT}/target/tip"].set_transform(_translation(tip))
         material = mg.MeshLambertMaterial(color=_LINE_COLOUR, opacity=0.6, transparent=True)
@@ -244,9 +300,13 @@ class Viewer:
         self._vis[f"{_ROOT}/target/line"].set_transform(_rod_pose(tip - 0.5 * rod * direction, direction))
 
     def clear_target(self) -> None:
-        """Remove the target and its line."""
-        self._require_open()
-        self._vis[f"{_ROOT}/target"].delete()
+        """Remove the target and its line.
+
+        Raises:
+            ViewerError: the meshcat server exited or stopped answering.
+        """
+        with self._talking():
+            self._vis[f"{_ROOT}/target"].delete()
 
     def set_camera(self, *, position: npt.ArrayLike, target: npt.ArrayLike) -> None:
         """Place the camera at ``position`` looking at ``target``, both [m] in {B}; the orbit
@@ -259,8 +319,12 @@ class Viewer:
 
         Raises:
             InputError: a point not (3,) finite, or the two points coincide.
+            ViewerError: the meshcat server exited or stopped answering.
         """
-        self._require_open()
+        with self._talking():
+            self._set_camera(position, target)
+
+    def _set_camera(self, position: npt.ArrayLike, target: npt.ArrayLike) -> None:
         position = finite_vector(position, 3, "position")
         target = finite_vector(target, 3, "target")
         if np.linalg.norm(position - target) < 1e-6:
@@ -274,28 +338,34 @@ class Viewer:
 
         The run becomes a meshcat animation (keyframes at ``fps``, playing at ``speed`` times real
         time, once); it does not block, meshcat's "Animations" panel replays it, and
-        :meth:`save_html` keeps it. Frames shown when it is called are animated too.
+        :meth:`save_html` keeps it until the next :meth:`show`. Frames shown when it is called are
+        animated too.
 
         Args:
             log: a :class:`~obr_pin.sim.log.Log` of this robot (``Plant.run``).
             speed: playback speed [-] (2.0: twice real time).
-            fps: keyframes per second of playback.
-            check_robot: refuse a log recorded on another robot (its ``metadata["model_overrides"]``
-                against ``robot.params.arguments``).
+            fps: keyframes per second of playback, an integer from 1 to 240.
+            check_robot: compare the log's robot (its ``metadata["model_overrides"]``) with this
+                one (``robot.params.arguments``): a different geometry (an argument in metres or
+                radians) is refused; other differences (masses, densities, gear ratios) only
+                change the run's dynamics, so its angles still draw right: a warning names them.
 
         Returns:
             The ``meshcat.animation.Animation`` sent.
 
         Raises:
-            InputError: not a Log, an empty or malformed log, a bad speed or fps.
-            ModelError: the log comes from a different robot, or does not say which robot it is from.
+            InputError: not a Log, an empty or malformed log, a bad speed, fps or check_robot.
+            ModelError: the log comes from a robot of another geometry, or does not say which
+                robot it is from.
+            ViewerError: the meshcat server exited or stopped answering.
         """
-        self._require_open()
+        with self._talking():
+            return self._animate(log, speed=speed, fps=fps, check_robot=_flag(check_robot, "check_robot"))
+
+    def _animate(self, log: Log, *, speed: float, fps: int, check_robot: bool) -> Animation:
         theta, t = self._check_log(log, check_robot=check_robot)
-        if not (isinstance(speed, int | float) and math.isfinite(speed) and speed > 0):
-            raise InputError(f"speed must be a positive number, not {speed!r}")
-        if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= 240:
-            raise InputError(f"fps must be an integer from 1 to 240, not {fps!r}")
+        speed = _positive(speed, "speed", "a number")
+        fps = _integer(fps, "fps", 1, 240)
         playback = (t[-1] - t[0]) / speed  # [s]
         count = math.ceil(playback * fps - 1e-9) + 1  # the last keyframe is the last sample; 1e-9 absorbs rounding
         times = np.minimum(t[0] + np.arange(count) * speed / fps, t[-1])
@@ -307,27 +377,59 @@ class Viewer:
             with animation.at_frame(self._vis, frame) as keyframe:
                 self._send(keyframe, self._placements(q))
         self._vis.set_animation(animation, play=True, repetitions=1)
+        self._animated = True
         self._q = q
         return animation
 
     def save_html(self, path: str | os.PathLike[str]) -> Path:
         """Write the scene (robot, frames, target, camera, animation) as one HTML page that works
-        offline and from ``file://``: meshcat's ``static_html``, its JavaScript inlined."""
-        self._require_open()
-        return write_text_atomic(path, self._vis.static_html())
+        offline and from ``file://``: meshcat's ``static_html``, its JavaScript inlined (about 1 MB).
+
+        The file is written atomically (a complete page or none) and replaced if it exists; its
+        directory must exist (it is not created, so a mistyped directory is an error, not a new
+        tree).
+
+        Returns:
+            The path written.
+
+        Raises:
+            InputError: path not a string or path-like, a directory, or in a directory that does
+                not exist.
+            ViewerError: the meshcat server exited or stopped answering.
+        """
+        if not isinstance(path, str | os.PathLike):
+            raise InputError(f"save_html needs a file path (str or os.PathLike), not {type(path).__name__}")
+        target = Path(path)
+        if target.is_dir():
+            raise InputError(f"save_html needs a file path, and {str(target)!r} is a directory; add a file name")
+        if not target.parent.is_dir():
+            raise InputError(f"the directory {str(target.parent)!r} of {str(target)!r} does not exist; create it first")
+        with self._talking():
+            html = self._vis.static_html()
+        return write_text_atomic(target, html)
 
     def jupyter_cell(self, *, height: int = 400) -> HTML:
-        """An iframe of the live viewer for a notebook cell's output (it does not wait for a browser)."""
+        """An iframe of the live viewer for a notebook cell's output (it does not wait for a browser).
+
+        The iframe shows the server's page, so it goes blank once the viewer is closed.
+
+        Args:
+            height: height of the cell's output [px], a positive integer.
+
+        Raises:
+            InputError: height not a positive integer.
+        """
         self._require_open()
-        return self._vis.jupyter_cell(height=height)
+        return self._vis.jupyter_cell(height=_integer(height, "height", 1, None))
 
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
-        """Stop the meshcat server this viewer started and disconnect. Calling it twice is harmless."""
+        """Stop the meshcat server this viewer started and disconnect. Calling it twice, or on a
+        viewer whose server stopped answering, is harmless."""
         if self._closed:
             return
         self._closed = True
-        self._vis.window.zmq_socket.close(linger=0)
+        self._vis.window.zmq_socket.close(linger=0)  # a no-op when a broken connection closed it
         if self._server is not None and self._server.poll() is None:
             self._server.kill()
             self._server.wait(timeout=10)
@@ -344,6 +446,36 @@ class Viewer:
     def _require_open(self) -> None:
         if self._closed:
             raise ModelError("this viewer is closed (its meshcat server is stopped); make a new Viewer")
+        if self._broken is not None:
+            raise ViewerError(f"this viewer cannot be used any more: {self._broken}; make a new Viewer")
+
+    @contextlib.contextmanager
+    def _talking(self) -> Iterator[None]:
+        """Around every request to the server: a closed or broken viewer, a server that exited or
+        did not answer within the timeout raise; after a missed reply the connection is closed."""
+        self._require_open()
+        if (exited := self._server_exit()) is not None:
+            self._break(exited)
+        try:
+            yield
+        except zmq.ZMQError as error:  # zmq.Again: no answer within the timeout
+            self._break(
+                self._server_exit()
+                or f"the meshcat server at {self._vis.window.zmq_url} stopped answering "
+                f"(no reply within {self._timeout:g} s: {error})"
+            )
+
+    def _server_exit(self) -> str | None:
+        """Why the server this viewer started is gone (None while it runs, or when attached)."""
+        if self._server is None or (code := self._server.poll()) is None:
+            return None
+        return f"the meshcat server it started at {self._vis.window.zmq_url} (pid {self._server.pid}) exited ({code})"
+
+    def _break(self, reason: str) -> None:
+        """Mark the connection unusable (a REQ socket that missed a reply cannot send again) and raise."""
+        self._broken = reason
+        self._vis.window.zmq_socket.close(linger=0)
+        raise ViewerError(f"{reason}; this viewer cannot be used any more: make a new Viewer") from None
 
     def _placements(self, q: FloatArray) -> list[tuple[str, FloatArray]]:
         """(meshcat path, 4x4 pose in {B}) of every geometry and shown frame at configuration q."""
@@ -358,7 +490,7 @@ class Viewer:
             pose[:3, :3] *= np.asarray(obj.meshScale)  # scales the columns; ones for URDF primitives
             poses.append((path, pose))
         for name, frame in self._frames.items():
-            poses.append((f"{_ROOT}/frames/{name}", pin.updateFramePlacement(model, data, frame).homogeneous))
+            poses.append((f"{_AXES}/{name}", pin.updateFramePlacement(model, data, frame).homogeneous))
         return poses
 
     @staticmethod
@@ -394,17 +526,34 @@ class Viewer:
             recorded = description.resolve_arguments(overrides)
         except ParameterError as error:
             raise ModelError(f"the log's robot is not a valid OBR model: {error}") from None
-        mine = self.robot.params.arguments
+        mine, specs = self.robot.params.arguments, description.argument_specs()
         different = [
-            f"{name} = {float(mine[name]):.6g} here, {float(recorded[name]):.6g} in the log"
-            for name in sorted(recorded)
+            name
+            for name in specs  # the xacro file's order: stage geometry first
             if name != "build" and not math.isclose(float(mine[name]), float(recorded[name]), rel_tol=_ARGUMENT_RTOL)
         ]
-        if different:
-            shown = "; ".join(different[:4]) + (f"; and {len(different) - 4} more" if len(different) > 4 else "")
+        geometric = [name for name in different if specs[name].unit in _GEOMETRIC_UNITS]
+        others = [name for name in different if name not in geometric]
+
+        def listed(names: list[str]) -> str:
+            shown = "; ".join(
+                f"{name} = {float(mine[name]):.6g} here, {float(recorded[name]):.6g} in the log [{specs[name].unit}]"
+                for name in names[:_SHOWN_DIFFERENCES]
+            )
+            return shown + (f"; and {len(names) - _SHOWN_DIFFERENCES} more" if len(names) > _SHOWN_DIFFERENCES else "")
+
+        robot = log.metadata.get("parameters", "unnamed")
+        if geometric:
+            besides = f"; {len(others)} non-geometric arguments differ too ({', '.join(others)})" if others else ""
             raise ModelError(
-                f"the log was recorded on a different robot ({log.metadata.get('parameters', 'unnamed')}): {shown}. "
+                f"the log was recorded on a robot of another geometry ({robot}): {listed(geometric)}{besides}. "
                 "View it with Viewer(plant.robot) or Viewer(obr_pin.load(**log.metadata['model_overrides']))"
+            )
+        if others:
+            warnings.warn(
+                f"the log was recorded on a robot of the same geometry but other dynamics ({robot}): "
+                f"{listed(others)}; its angles are drawn on this robot",
+                stacklevel=5,  # warn, _check_same_robot, _check_log, _animate, animate: the caller of animate
             )
 
 
@@ -422,6 +571,34 @@ def _probe(zmq_url: str) -> None:
         socket.recv()
     finally:
         socket.close()
+
+
+def _positive(value: object, name: str, what: str) -> float:
+    """A finite, positive real number (not a bool) as a float."""
+    number = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
+    if not (math.isfinite(number) and number > 0):
+        raise InputError(f"{name} must be {what}, finite and positive, not {value!r}")
+    return number
+
+
+def _integer(value: object, name: str, low: int, high: int | None) -> int:
+    """An integer (not a bool) from ``low`` to ``high`` (no upper bound when None)."""
+    span = f"from {low} to {high}" if high is not None else f"of at least {low}"
+    number: int | None
+    try:
+        number = operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        number = None
+    if isinstance(value, bool) or number is None or number < low or (high is not None and number > high):
+        raise InputError(f"{name} must be an integer {span}, not {value!r}")
+    return number
+
+
+def _flag(value: object, name: str) -> bool:
+    """A bool (numpy's too) as a bool."""
+    if not isinstance(value, bool | np.bool_):
+        raise InputError(f"{name} must be True or False, not {value!r}")
+    return bool(value)
 
 
 def _some_frames(robot: Robot) -> list[str]:
