@@ -77,9 +77,11 @@ _ROOT = "obr"
 _CAMERA = "/Cameras/default"
 _AXES = f"{_ROOT}/axes"  # not Pinocchio's f"{_ROOT}/frames", which loadViewerModel hides
 _CAMERA_OBJECT = "/Cameras/default/rotated/<object>"
-#: Default view [m, {B}]: the robot's middle seen from the front right, a little above.
-_CAMERA_TARGET = (0.0, -0.16, 0.14)
-_CAMERA_POSITION = (0.38, -0.08, 0.56)
+#: Default view [m, {B}]: the robot's middle seen from the front right, a little above, 0.46 m away:
+#: the robot fills about 40 % of an 800 x 600 page's width and stays whole (25 px from the edges)
+#: at home, with the front rhombus swung by 20 deg and with both rhombi swung.
+_CAMERA_TARGET = (0.0, -0.18, 0.14)
+_CAMERA_POSITION = (0.306, -0.116, 0.478)
 _BACKGROUND = ((1.0, 1.0, 1.0), (0.78, 0.78, 0.8))  # top, bottom: white to light grey
 _TARGET_COLOUR = 0xFFD000  # yellow: no part of the robot is yellow
 _LINE_COLOUR = 0x00C8FF  # cyan

@@ -39,10 +39,11 @@ FLAGS = [
 ]
 WIDTH, HEIGHT = 800, 600
 FOV_DEG = 75.0  # meshcat's default camera (PerspectiveCamera(75, ...) in its main.min.js)
-CAMERA_POSITION, CAMERA_TARGET = np.array([0.38, -0.08, 0.56]), np.array([0.0, -0.16, 0.14])  # [m, {B}]
+CAMERA_POSITION, CAMERA_TARGET = np.array([0.306, -0.116, 0.478]), np.array([0.0, -0.18, 0.14])  # [m, {B}], the default
 # hues of the xacro materials [deg]: front_blue (0.15, 0.35, 0.85), back_orange, syringe_purple,
 # gimbal_green, needle_red
 HUE = {"front": 223.0, "back": 28.0, "syringe": 283.0, "gimbal": 141.0, "needle": 357.0}
+TARGET_HUE, LINE_HUE = 49.0, 193.0  # the viewer's target ball 0xFFD000 and its planned line 0x00C8FF
 HOME = np.deg2rad(obr_pin.HOME_DEG)
 SWUNG = np.deg2rad([245.0, 335.0, 0.0, 225.0, 315.0])  # the front rhombus turned 20 deg about its pivot
 
@@ -101,6 +102,11 @@ def viewer() -> Iterator[Viewer]:
                 process.wait(timeout=10)
 
 
+def connected(page) -> None:
+    """Wait until the page's websocket to the meshcat server is open."""
+    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+
+
 def open_page(browser, url: str, guard: OfflineGuard, sockets: list[str]):
     page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
     page.route("**/*", guard)
@@ -137,6 +143,22 @@ def mask(image: npt.NDArray[np.uint8], hue: float) -> npt.NDArray[np.bool_]:
     return (np.abs((h - hue + 180) % 360 - 180) < 15) & (saturation > 0.5) & (high > 0.2)
 
 
+def triad_coloured(image: npt.NDArray[np.uint8]) -> npt.NDArray[np.bool_]:
+    """Pixels of a saturated, not dark colour, as the frame axes' lines are (red to orange, green to
+    yellow-green, blue to azure, blended at their 1 px edges); the background, base, discs, motors
+    and brackets are grey, white or black."""
+    rgb = image.astype(float) / 255.0
+    high, low = rgb.max(axis=2), rgb.min(axis=2)
+    return ((high - low) / np.maximum(high, 1e-9) > 0.4) & (high > 0.5)
+
+
+def near(point: npt.NDArray[np.float64], radius: float) -> npt.NDArray[np.bool_]:
+    """Pixels within ``radius`` [px] of the projection of ``point`` [m, {B}]."""
+    column, row = projected(point)
+    rows, columns = np.mgrid[0:HEIGHT, 0:WIDTH]
+    return (columns - column) ** 2 + (rows - row) ** 2 < radius**2
+
+
 def centroid(pixels: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
     rows, columns = np.nonzero(pixels)
     return np.array([columns.mean(), rows.mean()])
@@ -167,30 +189,37 @@ def test_the_robot_is_drawn_moves_the_right_way_and_the_saved_page_matches(
     guard, sockets = OfflineGuard(), []
     viewer.set_camera(position=CAMERA_POSITION, target=CAMERA_TARGET)
     page = open_page(browser, viewer.url, guard, sockets)
-    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    connected(page)
     viewer.show(HOME)
     home = settled(page)
     viewer.show(SWUNG)
     swung = settled(page)
 
-    # drawn: every coloured part covers pixels; thresholds are half of what was measured (front 7616, back
-    # 5016, syringe 1174, gimbals 369, needle 225 px at home): a blank page or a wrong camera gives ~0
+    # drawn: every coloured part covers pixels; thresholds are half of what was measured (front 13116,
+    # back 7344, syringe 1775, gimbals 623, needle 408 px at home): a blank page or a wrong camera gives ~0
     counts = {part: int(mask(home, hue).sum()) for part, hue in HUE.items()}
-    minimum = {"front": 3800, "back": 2500, "syringe": 580, "gimbal": 180, "needle": 110}
+    minimum = {"front": 6500, "back": 3600, "syringe": 880, "gimbal": 310, "needle": 200}
     assert all(counts[part] > minimum[part] for part in HUE), counts
 
     # moved the right way: the front rhombus swings towards +x of {B}, which this camera shows to the right
     front_home, front_swung = mask(home, HUE["front"]), mask(swung, HUE["front"])
-    shift = centroid(front_swung) - centroid(front_home)  # [px] measured +30, 0
+    shift = centroid(front_swung) - centroid(front_home)  # [px] measured +43, -2
     predicted = projected(rhombus_centre(viewer.robot, SWUNG)) - projected(rhombus_centre(viewer.robot, HOME))
-    assert predicted[0] > 20 and abs(predicted[1]) < 3  # +26, -1 px: the expectation itself is a rightward move
+    assert predicted[0] > 20 and abs(predicted[1]) < 3  # +33, -2 px: the expectation itself is a rightward move
     # 35 %: the mask's centroid is that of the visible pixels (discs, gimbal and needle cover parts of the
     # bars, and the bars' near faces show), not the projection of the bars' 3-D centroid
     assert abs(shift[0] - predicted[0]) < 0.35 * predicted[0], (shift, predicted)
     assert abs(shift[1] - predicted[1]) < 6, (shift, predicted)  # the same, across a 6 px swing of the rows
-    # the back stage did not move: every orange pixel after was orange before (the blue rhombus only hides some)
+    # the back stage did not move: every orange pixel after was orange before, except where the blue
+    # rhombus covered it at home (swung, it uncovers 249 px of the lower-left orange bar); 2 px around the
+    # blue for its anti-aliased edges
     back_home, back_swung = mask(home, HUE["back"]), mask(swung, HUE["back"])
-    assert (back_home & back_swung).sum() >= 0.98 * back_swung.sum()  # 2 %: anti-aliased edges at the new overlap
+    covered = front_home.copy()
+    for axis in (0, 1):
+        for step in (-2, -1, 1, 2):
+            covered |= np.roll(front_home, step, axis=axis)
+    uncovered = back_swung & ~covered
+    assert (back_home & uncovered).sum() >= 0.98 * uncovered.sum()  # 2 %: anti-aliased edges at the new overlap
 
     # the saved page, opened from file:// with no server behind it, renders the same picture
     saved = viewer.save_html(tmp_path / "obr.html")
@@ -212,7 +241,7 @@ def test_the_robot_is_drawn_moves_the_right_way_and_the_saved_page_matches(
 def test_the_guard_blocks_and_reports_a_request_that_leaves_the_machine(browser, viewer: Viewer) -> None:
     guard, sockets = OfflineGuard(), []
     page = open_page(browser, viewer.url, guard, sockets)
-    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    connected(page)
     outcome = page.evaluate("() => fetch('http://192.0.2.1/probe').then(() => 'loaded', () => 'failed')")
     assert outcome == "failed" and guard.blocked == ["http://192.0.2.1/probe"]  # TEST-NET-1: never routable
 
@@ -221,7 +250,7 @@ def test_an_animated_run_plays_and_ends_where_the_log_ends(browser, viewer: View
     guard, sockets = OfflineGuard(), []
     viewer.set_camera(position=CAMERA_POSITION, target=CAMERA_TARGET)
     page = open_page(browser, viewer.url, guard, sockets)
-    page.wait_for_function("() => window.viewer && viewer.connection && viewer.connection.readyState === 1")
+    connected(page)
     viewer.show(SWUNG)
     swung = mask(settled(page), HUE["front"])
     viewer.show(HOME)
@@ -237,4 +266,85 @@ def test_an_animated_run_plays_and_ends_where_the_log_ends(browser, viewer: View
     overlap = (played & swung).sum() / (played | swung).sum()
     assert overlap > 0.98, overlap  # measured 1.0: meshcat holds the last keyframe; 2 % for anti-aliasing
     assert (home & swung).sum() / (home | swung).sum() < 0.5  # the two poses are far apart: the check can fail
+    assert guard.blocked == [], guard.blocked
+
+
+def test_frame_axes_show_and_hide_where_the_frames_are(browser, viewer: Viewer) -> None:
+    page = open_page(browser, viewer.url, OfflineGuard(), [])
+    connected(page)
+    viewer.show(HOME)
+    hidden = settled(page)
+    viewer.show_frames(["needle_tip", "end_effectors"])
+    shown = settled(page)
+    viewer.show_frames(["needle_tip", "end_effectors"], visible=False)
+    hidden_again = settled(page)
+
+    robot = viewer.robot
+    p_f, p_b = robot.stage_points(HOME)
+    new = triad_coloured(shown) & np.any(shown != hidden, axis=2)  # line-coloured pixels the axes added
+    # 50 px: the 50 mm axes are at most 60 px long at 0.3-0.5 m from this camera, and each frame's
+    # three axes start at its projected origin
+    counts = {
+        name: int((new & near(point, 50.0)).sum())
+        for name, point in (("needle_tip", robot.needle_tip(HOME)), ("front", p_f), ("back", p_b))
+    }
+    # measured needle_tip 200, front 76, back 48 px; under half of the least: the axes are 1 px lines,
+    # partly behind the gimbals and brackets; in Pinocchio's hidden frames group all three are 0
+    assert all(count > 20 for count in counts.values()), counts
+    # and nothing elsewhere: every added pixel within 65 px (an axis's projected length, up to 60 px) of a frame
+    beyond = new & ~near(robot.needle_tip(HOME), 65.0) & ~near(p_f, 65.0) & ~near(p_b, 65.0)
+    assert beyond.sum() < 0.02 * new.sum(), beyond.sum()  # measured 2 of 348 px: line ends a little farther
+    assert np.array_equal(hidden_again, hidden)  # hidden again: the same picture as before
+
+
+def test_the_target_ball_and_its_line_are_drawn(browser, viewer: Viewer) -> None:
+    page = open_page(browser, viewer.url, OfflineGuard(), [])
+    connected(page)
+    viewer.show(HOME)
+    robot = viewer.robot
+    tip = robot.needle_tip(HOME) + np.array([0.010, -0.020, 0.010])  # beside the needle, not behind it
+    tilt = np.deg2rad(10.0)
+    direction = np.array([0.0, -np.sin(tilt), np.cos(tilt)])
+    viewer.set_target(tip, direction, length=0.1)
+    drawn = settled(page)
+    viewer.clear_target()
+    cleared = settled(page)
+
+    ball = int((mask(drawn, TARGET_HUE) & near(tip, 15.0)).sum())  # a 4 mm ball: about 7 px across here
+    middle = tip - 0.05 * direction
+    line = int((mask(drawn, LINE_HUE) & near(middle, 60.0)).sum())  # the 100 mm rod through its middle
+    # measured ball 81, line 164 px; half of that: a missing object gives 0
+    assert ball > 40 and line > 80, (ball, line)
+    # cleared: none there (2 dark-yellow shading pixels elsewhere in the scene share the ball's hue)
+    assert (mask(cleared, TARGET_HUE) & near(tip, 15.0)).sum() == 0
+    assert (mask(cleared, LINE_HUE) & near(middle, 60.0)).sum() == 0
+
+
+def test_a_pose_shown_after_an_animation_is_what_new_pages_and_the_saved_page_show(
+    browser, viewer: Viewer, tmp_path: Path
+) -> None:
+    guard, sockets = OfflineGuard(), []
+    page = open_page(browser, viewer.url, guard, sockets)
+    connected(page)
+    viewer.show(HOME)
+    home = mask(settled(page), HUE["front"])
+    log = Log.allocate(101, tip_every=1000)  # 0.1 s from home to the swung pose
+    log.t[:] = np.arange(101) * 1e-3
+    log.theta[:] = HOME + np.linspace(0.0, 1.0, 101)[:, None] * (SWUNG - HOME)
+    log.metadata["model_overrides"] = {}
+    viewer.animate(log)
+    swung = mask(settled(page), HUE["front"])
+    assert (home & swung).sum() / (home | swung).sum() < 0.5  # the animation ended far from home
+    viewer.show(HOME)
+    pages = {"live": settled(page)}
+    later = open_page(browser, viewer.url, guard, sockets)  # a page opened now replays the stored scene
+    connected(later)
+    page.wait_for_timeout(300)  # an animation left in the scene would take 0.1 s to play
+    pages["new"] = settled(later)
+    saved = viewer.save_html(tmp_path / "after.html")
+    pages["saved"] = settled(open_page(browser, saved.as_uri(), guard, sockets))
+    for name, image in pages.items():
+        front = mask(image, HUE["front"])
+        overlap = (front & home).sum() / (front | home).sum()
+        assert overlap > 0.98, (name, overlap)  # measured 1.0 each; 2 % for anti-aliasing
     assert guard.blocked == [], guard.blocked
