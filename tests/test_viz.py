@@ -380,9 +380,9 @@ def test_a_viewer_whose_server_died_raises_at_once(tmp_path: Path) -> None:
 
 
 def test_a_server_that_stops_answering_is_an_error_not_a_hang(tmp_path: Path) -> None:
-    owner = Viewer(obr_pin.load())
-    guest = Viewer(owner.robot, zmq_url=owner.meshcat.window.zmq_url, timeout=1.0)
+    owner, guest = Viewer(obr_pin.load()), None
     try:
+        guest = Viewer(owner.robot, zmq_url=owner.meshcat.window.zmq_url, timeout=1.0)
         close_and_kill(owner)  # the guest does not own the server: only the timeout can tell
         start = time.monotonic()
         error = finishes_within(10.0, lambda: guest.show(guest.robot.home))
@@ -398,5 +398,6 @@ def test_a_server_that_stops_answering_is_an_error_not_a_hang(tmp_path: Path) ->
             assert isinstance(error, ViewerError) and "cannot be used any more" in str(error), error
         assert not (tmp_path / "obr.html").exists()
     finally:
-        guest.close()
+        if guest is not None:
+            guest.close()
         close_and_kill(owner)
