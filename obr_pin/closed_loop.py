@@ -21,6 +21,7 @@ here uses least squares that tolerate such rank deficiency.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -588,7 +589,7 @@ def _frame_at(model: pin.Model, joint: int, placement: pin.SE3, name: str) -> in
 def _max_abs(vector: FloatArray) -> float:
     if vector.size == 0:
         return 0.0
-    value = float(np.max(np.abs(vector)))
-    if not np.isfinite(value):
+    value = float(np.abs(vector).max())
+    if not math.isfinite(value):
         raise InputError("the loop-closure residual is not finite (NaN or infinite configuration)")
     return value

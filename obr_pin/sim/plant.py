@@ -611,6 +611,7 @@ class Plant:
             setup.save_to,
         )
         duration = samples * self.control_period
+        axes = self._axes
         k = 0
         try:
             for k in range(samples):
@@ -621,7 +622,7 @@ class Plant:
                 else:
                     ref = _command(reference(t), name="reference")  # type: ignore[operator]
                 command = _command(controller.update(t, measured, ref))
-                log.record(k, t, ref, measured, self.theta, self.dtheta, self._motor_angle, command)
+                log.record(k, t, ref, measured, self._q[axes], self._v[axes], self._motor_angle, command)
                 if k % tip_every == 0:
                     try:
                         estimated = nominal_robot.needle_tip(measured, check_limits=False)
