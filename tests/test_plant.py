@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy import signal
 
@@ -332,3 +333,20 @@ def test_the_plant_reads_the_loop_residual_as_the_model_defines_it(built) -> Non
             rtol=0,
             atol=1e-15,
         )
+
+
+def test_two_proximal_iterations_solve_the_closed_loop_dynamics(built) -> None:
+    """The plant's constraintDynamics settings (2 proximal iterations) against 50, on random states
+    of the loops: equal to rounding (relative 1e-12: the KKT solve in double precision)."""
+    plant = Plant(built, seed=1)
+    robot, rng = plant.robot, np.random.default_rng(11)
+    converged = pin.ProximalSettings(1e-14, 1e-8, 50)
+    for _ in range(20):
+        q = robot.complete(robot.home + rng.uniform(-0.1, 0.1, 5))
+        v = robot.loop.closure_basis(q).basis @ rng.normal(0.0, 1.0, 5)
+        plant._torque_full[:] = rng.normal(0.0, 0.3, plant.v.size)
+        fast = plant._dynamics(q, v).copy()
+        reference = pin.constraintDynamics(
+            plant._model, plant._data, q, v, plant._torque_full, plant._constraints, plant._constraint_data, converged
+        )
+        np.testing.assert_allclose(fast, reference, rtol=0, atol=1e-12 * np.max(np.abs(reference)))

@@ -143,7 +143,9 @@ class Plant:
         if layout != [(pin.ContactType.CONTACT_3D, local)] * 2 + [(pin.ContactType.CONTACT_6D, local)]:
             raise ModelError(f"the plant expects OBR's loops (two LOCAL points, one LOCAL weld), not {layout}")
         self._residual = np.zeros(12)
-        self._settings = pin.ProximalSettings(1e-12, 1e-8, 3)
+        # the redundant loop rows need the proximal (mu > 0) solve; two iterations reproduce fifty to
+        # rounding (tested), one leaves a relative 4e-9
+        self._settings = pin.ProximalSettings(1e-12, 1e-8, 2)
         self._axes = self.robot.loop.actuated
         self._tip_frame = model.getFrameId("needle_tip")
         self._home = self.robot.home
