@@ -204,3 +204,39 @@ def test_cube_responds_to_the_needle_and_the_links() -> None:
     )
     assert np.ptp(wide.tip[:, 0]) > np.ptp(default.tip[:, 0]) + 0.02  # 746 -> 778 mm on this grid
     assert np.ptp(wide.tip[:, 1]) > np.ptp(default.tip[:, 1]) + 0.02  # 626 -> 668 mm
+
+
+def test_multi_start_cube_is_no_smaller_than_the_single_start(robot) -> None:
+    """The multi-start (scan across the front plane at mid-depth, then refinements) keeps the
+    single start's cube as its first start, so it cannot return less; what it returns is certified
+    on its faces and below the depth bound. Coarse settings (5 mm faces and tolerance, 40 mm scan)
+    for speed: the claims hold at any resolution."""
+    from obr_pin.design import depth_bound, largest_reachable_cube
+
+    options = {"voxel": 0.04, "tolerance": 0.005, "spacing": 0.005}
+    single = largest_reachable_cube(robot, **options)
+    multi = largest_reachable_cube(robot, **options, starts=3, scan_spacing=0.04)
+    assert single.starts == 1 and multi.starts == 3 and multi.candidates > 0
+    assert multi.side >= single.side
+    assert cube_fits(robot, multi.centre, multi.side, spacing=0.005)
+    assert multi.side <= depth_bound(robot) == multi.depth_bound
+    with pytest.raises(InputError, match="starts"):
+        largest_reachable_cube(robot, starts=2)  # a multi-start needs the refinement's tolerance
+
+
+def test_refined_minimum_link_length_is_consistent() -> None:
+    """Bisection on the link length with the refined cube as the oracle: the answer's links hold
+    the cube, links one length tolerance (2 mm) shorter do not, both re-checked by a full search
+    (which passes through the oracle's stopped one, so it agrees). Coarse cube settings (40 mm grid,
+    5 mm faces and tolerance) and a 161-165 mm bracket, where an 180 mm cube first fits, for speed."""
+    from obr_pin.design import largest_reachable_cube, minimum_link_length
+
+    options = {"voxel": 0.04, "tolerance": 0.005, "spacing": 0.005}
+    target = 0.18
+    length = minimum_link_length(
+        target, low=0.161, high=0.165, tolerance=0.002, voxel=0.04, cube_tolerance=0.005, spacing=0.005
+    )
+    assert 0.161 < length <= 0.165
+    passes = largest_reachable_cube(obr_pin.load(l_f=length, l_b=length), **options)
+    shorter = largest_reachable_cube(obr_pin.load(l_f=length - 0.002, l_b=length - 0.002), **options)
+    assert passes.side >= target > shorter.side
