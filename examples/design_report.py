@@ -26,6 +26,7 @@ import numpy as np
 
 import obr_pin
 from obr_pin import design
+from obr_pin.errors import ParameterError
 from obr_pin.io import write_atomic, write_text_atomic
 from obr_pin.sampling import random_thetas
 from obr_pin.units import deg_to_rad, m_to_mm
@@ -86,7 +87,7 @@ def workspace_section(robot: obr_pin.Robot, out: Path, *, quick: bool, overrides
     frame = p.transform_front_to_back
     normal = frame.rotation[:, 2]
     depth = m_to_mm((cloud.tip - frame.translation) @ normal - p.d_fg)
-    depth_bound = p.l_n / float(np.sum(np.abs(normal)))
+    depth_bound = design.depth_bound(robot)
     lines += [
         "# voxel cube: the largest block of 5 mm voxels that all hold a swept tip. It grows with the sampling",
         "# density and is not converged at any step a 5-axis grid can afford (the 1 deg grid, ~7e9 poses, see",
@@ -101,19 +102,29 @@ def workspace_section(robot: obr_pin.Robot, out: Path, *, quick: bool, overrides
     print("  largest reachable cube (closed-form IK per point, refined to 1 mm) ...", file=sys.stderr)
     tolerance, spacing = (0.005, 0.005) if quick else (0.001, 0.001)
     start = time.perf_counter()
-    cube = design.largest_reachable_cube(robot, voxel=0.03 if quick else 0.02, tolerance=tolerance, spacing=spacing)
+    cube = design.largest_reachable_cube(
+        robot,
+        voxel=0.03 if quick else 0.02,
+        tolerance=tolerance,
+        spacing=spacing,
+        starts=2 if quick else 6,
+        scan_spacing=0.04 if quick else 0.01,
+    )
     cube_seconds = time.perf_counter() - start
     lines += [
-        "# 2. the largest axis-aligned cube of reachable tips (obr_pin.design.largest_reachable_cube)",
+        "# 2. the largest axis-aligned cube of reachable tips (obr_pin.design.largest_reachable_cube, multi-start)",
         f"cube side {m_to_mm(cube.side):.1f} mm at centre {np.round(m_to_mm(cube.centre), 1)} mm in {{B}}"
         f" ({cube_seconds:.0f} s, {cube.checks} cube checks)",
         f"# coarse grid {m_to_mm(cube.voxel):.0f} mm: block of {m_to_mm(cube.grid_side):.0f} mm; enclosed unreachable"
         f" pockets on it: {cube.cavities} (0: checking the faces covers the volume)",
+        f"# the largest over {cube.starts} starts: the coarse block's centre, then the best of {cube.candidates} of"
+        f" {cube.scanned} centres scanned across the front plane at mid-depth",
         f"# certified: every point of a {m_to_mm(cube.spacing):g} mm grid on the faces has an admissible pose"
         f" (front step {np.rad2deg(cube.front_step):g} deg); locally largest: no cube {m_to_mm(cube.tolerance):g} mm"
         " larger fits at the centre or 26 neighbours",
         f"# {m_to_mm(cube.tolerance) / 2:g} mm away; global upper bound: the depth bound,"
-        f" {m_to_mm(depth_bound):.1f} mm.",
+        f" {m_to_mm(cube.depth_bound):.1f} mm: the largest cube is in"
+        f" [{m_to_mm(cube.side):.1f}, {m_to_mm(cube.depth_bound):.1f}] mm.",
         f"{'face spacing [mm]':>18s} {'side fits':>10s} {'side + tol fits':>16s} {'time [s]':>9s}",
     ]
     for face_spacing in (0.005,) if quick else (0.002, 0.001, 0.0005):
@@ -159,13 +170,27 @@ def workspace_section(robot: obr_pin.Robot, out: Path, *, quick: bool, overrides
         "",
     ]
     if not quick:
-        print("  minimum link length for the cube found less 10 mm ...", file=sys.stderr)
+        print("  minimum link length for the coarse block less 10 mm (refined cube, 1 mm) ...", file=sys.stderr)
         target = cube.grid_side - 0.01
         others = {name: value for name, value in overrides.items() if name not in ("l_f", "l_b")}
-        length = design.minimum_link_length(target, low=0.10, high=0.30, voxel=0.02, **others)
+        start = time.perf_counter()
+        length = design.minimum_link_length(
+            target, low=0.10, high=0.30, tolerance=0.001, cube_tolerance=0.001, spacing=0.001, **others
+        )
+        try:
+            short_robot = obr_pin.load(l_f=length - 0.001, l_b=length - 0.001, **others)
+        except ParameterError:
+            shorter = "the geometry's check (opening limit at the rhombus singularity), not the cube"
+        else:
+            short_side = design.largest_reachable_cube(short_robot, tolerance=0.001, spacing=0.001).side
+            shorter = f"the cube (the refined search finds {m_to_mm(short_side):.1f} mm)"
+        normal = p.transform_front_to_back.rotation[:, 2]
         lines += [
-            f"# 4. minimum link length (l_f = l_b) holding a {m_to_mm(target):.0f} mm cube on the 20 mm grid:"
-            f" {m_to_mm(length):.0f} mm (to 5 mm; shorter links fail the cube or the opening limit's check)",
+            f"# 4. minimum link length (l_f = l_b) holding a {m_to_mm(target):.0f} mm cube, bisected with the refined"
+            f" cube (1 mm, faces at 1 mm) as the oracle: {m_to_mm(length):.1f} mm, to 1 mm"
+            f" ({time.perf_counter() - start:.0f} s); 1 mm shorter links fail {shorter}.",
+            "# the thesis's 50 cm cube: no link length (the depth bound is the needle's); it needs"
+            f" l_n >= 500 mm x |n|_1 = {500 * float(np.sum(np.abs(normal))):.1f} mm.",
             "",
         ]
     write_text_atomic(out / "workspace.txt", "\n".join(lines) + "\n")
