@@ -7,8 +7,8 @@
    ``obr_pin.design.reachability``) at 1 deg, per tested point: plain (every pose of the 1 deg
    front grid for every point) against adaptive (square needle first, then nested grids from 20 deg
    down to 1 deg, only for the points not yet reached), on random points in the tips' bounding box.
-3. The largest cube to 1 mm (``largest_reachable_cube``) against the extrapolated 1 deg 5-axis sweep
-   (skipped with --quick).
+3. The largest cube to 1 mm (``largest_reachable_cube``) against the extrapolated 1 deg 5-axis sweep,
+   from one start and from six (the multi-start scan across the front plane; skipped with --quick).
 
 Run:  python benchmarks/workspace.py [--quick]
 """
@@ -94,6 +94,13 @@ def main() -> None:
     print(
         f"3. largest cube to 1 mm: {cube.side * 1e3:.1f} mm in {elapsed:.1f} s ({cube.checks} cube checks);"
         f" the 1 deg 5-axis sweep (EXTRAPOLATED) takes {sweep_1deg / elapsed:.0f} x longer"
+    )
+    start = time.perf_counter()
+    multi = largest_reachable_cube(robot, voxel=0.02, tolerance=0.001, spacing=0.001, starts=6)
+    multi_elapsed = time.perf_counter() - start
+    print(
+        f"   multi-start: {multi.side * 1e3:.1f} mm over {multi.starts} starts in {multi_elapsed:.1f} s"
+        f" ({multi.checks} cube checks, {multi.scanned} centres scanned), {multi_elapsed / elapsed:.1f} x one start"
     )
 
 
