@@ -22,6 +22,8 @@ from obr_pin.units import mm_to_m
 # The cube found by examples/design_report.py (largest_reachable_cube, 1 mm tolerance, faces at 1 mm):
 CUBE_SIDE = mm_to_m(195.6)  # 195.69 mm, less 0.1 mm for the centre below being rounded to 0.01 mm
 CUBE_CENTRE = mm_to_m(np.array([-22.03, -355.66, 351.81]))
+# the multi-start's (starts=6): 196.4 mm at faces 1 mm, 196.30 mm at 0.5 mm; less 0.1 mm for rounding
+MULTI_SIDE, MULTI_CENTRE = mm_to_m(196.2), mm_to_m(np.array([16.43, -337.48, 351.91]))
 
 
 @pytest.fixture(scope="module")
@@ -129,9 +131,11 @@ def test_the_largest_cube_is_pinned_to_1_mm(robot) -> None:
     bound l_n / |n|_1 that no cube beats."""
     assert cube_fits(robot, CUBE_CENTRE, CUBE_SIDE, spacing=0.001)
     assert not cube_fits(robot, CUBE_CENTRE, CUBE_SIDE + 0.002, spacing=0.002)
+    assert cube_fits(robot, MULTI_CENTRE, MULTI_SIDE, spacing=0.0005)  # the global search's, larger
+    assert not cube_fits(robot, MULTI_CENTRE, MULTI_SIDE + 0.002, spacing=0.002)
     normal = robot.params.transform_front_to_back.rotation[:, 2]
     assert robot.params.l_n / np.sum(np.abs(normal)) == pytest.approx(0.19891, abs=1e-5)
-    assert CUBE_SIDE < robot.params.l_n / np.sum(np.abs(normal)) - 0.003
+    assert CUBE_SIDE < MULTI_SIDE < robot.params.l_n / np.sum(np.abs(normal)) - 0.002
     # the volume: no cavity on a 20 mm grid (see obr_pin.design.cube), and the interior is reachable
     line = np.linspace(-0.5, 0.5, 7) * CUBE_SIDE
     interior = CUBE_CENTRE + np.stack(np.meshgrid(line, line, line, indexing="ij"), axis=-1).reshape(-1, 3)
