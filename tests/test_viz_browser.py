@@ -1,8 +1,10 @@
 """The viewer in a real browser: headless Chromium (the Debian package) draws the robot, moves it the
 right way, and the saved page renders the same from file://, with every non-loopback request blocked.
 
-Without /usr/bin/chromium these tests fail (``.ci/run`` installs it); ``OBR_PIN_SKIP_BROWSER=1``
-skips them on purpose, which ``.ci/run`` never sets.
+Without /usr/bin/chromium they are skipped, saying so (a fresh machine may not have it: ``apt-get
+install chromium``), except where ``OBR_PIN_REQUIRE_BROWSER=1``: ``.ci/run`` installs Chromium and
+sets it, so in CI a missing browser fails. ``OBR_PIN_SKIP_BROWSER=1`` skips them on purpose, which
+``.ci/run`` never sets.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from obr_pin.viz import Viewer
 
 CHROMIUM = Path("/usr/bin/chromium")
 SKIP = "OBR_PIN_SKIP_BROWSER"
+REQUIRE = "OBR_PIN_REQUIRE_BROWSER"
 FLAGS = [
     "--no-sandbox",
     "--disable-gpu",
@@ -75,7 +78,10 @@ def browser() -> Iterator[object]:
     if os.environ.get(SKIP) == "1":
         pytest.skip(f"{SKIP}=1: browser tests switched off on purpose")
     if not CHROMIUM.exists():
-        pytest.fail(f"{CHROMIUM} is missing: install the Debian package chromium (.ci/run does) or set {SKIP}=1")
+        message = f"{CHROMIUM} is missing: install the Debian package chromium (.ci/run does)"
+        if os.environ.get(REQUIRE) == "1":
+            pytest.fail(f"{message}; {REQUIRE}=1 asks for the browser tests")
+        pytest.skip(message)
     from playwright.sync_api import sync_playwright  # the dev extra; never `playwright install`
 
     with sync_playwright() as playwright:
