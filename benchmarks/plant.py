@@ -18,24 +18,25 @@ import numpy as np
 import pinocchio as pin
 
 import obr_pin
+from obr_pin.control import JointPD
 from obr_pin.sim import Plant
 from obr_pin.sim import plant as plant_module
 
 
-class JointPD:
-    """PD on the encoder angles [N m/rad, N m s/rad at the links] plus the nominal model's gravity
-    torque at home as a constant feed-forward (the motion stays within 5 deg of home)."""
-
-    def __init__(self, plant: Plant, kp: float = 3.0, kd: float = 0.08) -> None:
-        model = obr_pin.load(**dict(plant.nominal_params.model_overrides))
-        self.ratio, self.kp, self.kd = plant.nominal_params.gear_ratio, kp, kd
-        self.feed_forward = model.gravity_torque(model.home)
-        self.previous: np.ndarray | None = None
-
-    def update(self, t: float, theta: np.ndarray, reference: np.ndarray) -> np.ndarray:
-        rate = np.zeros(5) if self.previous is None else (theta - self.previous) / 1e-3
-        self.previous = theta
-        return self.ratio * (self.kp * (reference - theta) - self.kd * rate + self.feed_forward)
+def joint_pd(plant: Plant) -> JointPD:
+    """PD on the raw encoder rate [N m/rad, N m s/rad at the links] plus the nominal model's gravity
+    torque at home as a constant feed-forward (the motion stays within 5 deg of home; evaluating
+    the gravity torque every period would cost a closure of the model, ~100 us)."""
+    model = obr_pin.load(**dict(plant.nominal_params.model_overrides))
+    return JointPD(
+        model,
+        plant.nominal_params.gear_ratio,
+        kp=3.0,
+        kd=0.08,
+        rate_cutoff=None,
+        gravity="none",
+        bias=model.gravity_torque(model.home),
+    )
 
 
 def reference(home: np.ndarray):
@@ -46,7 +47,7 @@ def reference(home: np.ndarray):
 def clean_run(seconds: float, substeps: int) -> tuple[float, float, dict]:
     """(wall time [s], CPU time [s], log metadata) of one uninstrumented run."""
     plant = Plant(seed=0, substeps=substeps)
-    controller = JointPD(plant)
+    controller = joint_pd(plant)
     wall, cpu = time.perf_counter(), time.process_time()
     log = plant.run(controller, reference(plant.robot.home), seconds, progress=False)
     return time.perf_counter() - wall, time.process_time() - cpu, log.metadata
@@ -81,7 +82,7 @@ def breakdown(seconds: float, substeps: int) -> tuple[dict[str, float], float, i
     plant._check_closed = timed("loop check (every 10 periods)", plant._check_closed)  # type: ignore[method-assign]
     plant._check_limits = timed("limit checks", plant._check_limits)  # type: ignore[method-assign]
     plant.encoder_angles = timed("encoders", plant.encoder_angles)  # type: ignore[method-assign]
-    controller = JointPD(plant)
+    controller = joint_pd(plant)
     controller.update = timed("controller (PD + constant gravity)", controller.update)  # type: ignore[method-assign]
     start = time.perf_counter()
     try:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+
 import numpy as np
 import numpy.typing as npt
 
 from obr_pin.errors import InputError
 
-__all__ = ["finite_vector"]
+__all__ = ["finite_vector", "positive_number"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -33,3 +36,15 @@ def finite_vector(value: npt.ArrayLike, size: int, name: str) -> FloatArray:
     if not np.all(np.isfinite(array)):
         raise InputError(f"{name} must be finite, got {array.tolist()}")
     return array
+
+
+def positive_number(value: object, name: str, what: str) -> float:
+    """``value`` as a float: a finite, positive real number (not a bool); ``what`` names its unit.
+
+    Raises:
+        InputError: anything else.
+    """
+    number = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
+    if not (math.isfinite(number) and number > 0):
+        raise InputError(f"{name} must be {what}, finite and positive, not {value!r}")
+    return number

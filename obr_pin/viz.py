@@ -33,7 +33,6 @@ import contextlib
 import io
 import logging
 import math
-import numbers
 import operator
 import os
 import subprocess
@@ -58,7 +57,7 @@ from obr_pin.errors import InputError, ModelError, ParameterError, ViewerError
 from obr_pin.io import write_text_atomic
 from obr_pin.robot import Robot
 from obr_pin.sim.log import Log
-from obr_pin.validation import finite_vector
+from obr_pin.validation import finite_vector, positive_number
 
 __all__ = ["DISPLAY_FROM_MODEL", "FRAME_GROUPS", "Viewer"]
 
@@ -129,8 +128,8 @@ class Viewer:
     ) -> None:
         if not isinstance(robot, Robot):
             raise InputError(f"Viewer needs an obr_pin.Robot (obr_pin.load()), not {type(robot).__name__}")
-        self._axis_length = _positive(axis_length, "axis_length", "a length in metres")
-        self._timeout = _positive(timeout, "timeout", "a time in seconds")
+        self._axis_length = positive_number(axis_length, "axis_length", "a length in metres")
+        self._timeout = positive_number(timeout, "timeout", "a time in seconds")
         if zmq_url is not None:
             _probe(zmq_url)
         self.robot = robot
@@ -294,7 +293,7 @@ class Viewer:
         norm = float(np.linalg.norm(direction))
         if abs(norm - 1.0) > _UNIT_TOL:
             raise InputError(f"direction must be a unit vector, its norm is {norm:.12g}; normalise it first")
-        rod = self.robot.params.l_n if length is None else _positive(length, "length", "a length in metres")
+        rod = self.robot.params.l_n if length is None else positive_number(length, "length", "a length in metres")
         self._vis[f"{_ROOT}/target/tip"].set_object(mg.Sphere(0.004), mg.MeshLambertMaterial(color=_TARGET_COLOUR))
         self._vis[f"{_ROOT}/target/tip"].set_transform(_translation(tip))
         material = mg.MeshLambertMaterial(color=_LINE_COLOUR, opacity=0.6, transparent=True)
@@ -366,7 +365,7 @@ class Viewer:
 
     def _animate(self, log: Log, *, speed: float, fps: int, check_robot: bool) -> Animation:
         theta, t = self._check_log(log, check_robot=check_robot)
-        speed = _positive(speed, "speed", "a number")
+        speed = positive_number(speed, "speed", "a number")
         fps = _integer(fps, "fps", 1, 240)
         playback = (t[-1] - t[0]) / speed  # [s]
         count = math.ceil(playback * fps - 1e-9) + 1  # the last keyframe is the last sample; 1e-9 absorbs rounding
@@ -573,14 +572,6 @@ def _probe(zmq_url: str) -> None:
         socket.recv()
     finally:
         socket.close()
-
-
-def _positive(value: object, name: str, what: str) -> float:
-    """A finite, positive real number (not a bool) as a float."""
-    number = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
-    if not (math.isfinite(number) and number > 0):
-        raise InputError(f"{name} must be {what}, finite and positive, not {value!r}")
-    return number
 
 
 def _integer(value: object, name: str, low: int, high: int | None) -> int:

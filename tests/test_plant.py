@@ -8,24 +8,16 @@ import pytest
 from scipy import signal
 
 import obr_pin
+from obr_pin.control import JointPD
 from obr_pin.errors import InputError, PlantCrashedError
 from obr_pin.sim import Log, MotionCapture, Plant, as_built, nominal
 from obr_pin.sim.parameters import ANTIRESONANCE_HZ
 
 
-class HoldPD:
-    """PD on the encoder angles with nominal-model gravity feed-forward (what a user would write)."""
-
-    def __init__(self, plant: Plant, kp: float = 3.0, kd: float = 0.08) -> None:
-        self.model = obr_pin.load(**dict(plant.nominal_params.model_overrides))
-        self.ratio = plant.nominal_params.gear_ratio
-        self.kp, self.kd, self.previous = kp, kd, None
-
-    def update(self, t: float, theta: np.ndarray, reference: np.ndarray) -> np.ndarray:
-        rate = np.zeros(5) if self.previous is None else (theta - self.previous) / 1e-3
-        self.previous = theta
-        tau = self.kp * (reference - theta) - self.kd * rate + self.model.gravity_torque(theta, check_limits=False)
-        return self.ratio * tau
+def hold_pd(plant: Plant) -> JointPD:
+    """PD on the raw encoder rate with nominal-model gravity feed-forward (what a user would write)."""
+    model = obr_pin.load(**dict(plant.nominal_params.model_overrides))
+    return JointPD(model, plant.nominal_params.gear_ratio, kp=3.0, kd=0.08, rate_cutoff=None)
 
 
 @pytest.fixture(scope="module")
@@ -173,17 +165,17 @@ def test_same_seed_same_log(built) -> None:
 
     for _ in range(2):
         plant = Plant(built.with_noise(1.0), seed=7)
-        logs.append(plant.run(HoldPD(plant), reference, 0.2, progress=False))
+        logs.append(plant.run(hold_pd(plant), reference, 0.2, progress=False))
     for name in ("measured", "theta", "command", "applied", "tip_true"):
         np.testing.assert_array_equal(getattr(logs[0], name), getattr(logs[1], name))
     plant = Plant(built.with_noise(1.0), seed=8)
-    other = plant.run(HoldPD(plant), reference, 0.2, progress=False)
+    other = plant.run(hold_pd(plant), reference, 0.2, progress=False)
     assert not np.array_equal(other.measured, logs[0].measured)
 
 
 def test_log_saves_and_loads(tmp_path, built) -> None:
     plant = Plant(built, seed=1)
-    log = plant.run(HoldPD(plant), np.tile(plant.robot.home, (100, 1)), 0.1, progress=False)
+    log = plant.run(hold_pd(plant), np.tile(plant.robot.home, (100, 1)), 0.1, progress=False)
     data, meta = log.save(tmp_path / "run")
     assert data.suffix == ".npz" and meta.suffix == ".json"
     loaded = Log.load(tmp_path / "run")
@@ -202,7 +194,9 @@ def test_drift_stays_below_a_nanometre_over_a_minute(built) -> None:
     Newton step whose pseudo-inverse is up to 50 periods old, which leaves ~1e-3 of it."""
     plant = Plant(built, seed=1)
     home = plant.robot.home
-    log = plant.run(HoldPD(plant), lambda t: home + np.deg2rad(5) * np.sin(2 * t), 60.0, progress=False, tip_every=1000)
+    log = plant.run(
+        hold_pd(plant), lambda t: home + np.deg2rad(5) * np.sin(2 * t), 60.0, progress=False, tip_every=1000
+    )
     assert log.metadata["crash"] is None and log.t.size == 60000
     assert log.metadata["drift_max_m"] < 1e-9  # the state, measured every 10 periods
     assert log.metadata["step_excursion_max_m"] < 2e-8  # within a step, before the pull-back
@@ -211,7 +205,7 @@ def test_drift_stays_below_a_nanometre_over_a_minute(built) -> None:
 
 def test_the_needle_tip_is_logged(built) -> None:
     plant = Plant(built, seed=1)
-    log = plant.run(HoldPD(plant), lambda t: plant.robot.home + np.deg2rad(5) * np.sin(2 * t), 2.0, progress=False)
+    log = plant.run(hold_pd(plant), lambda t: plant.robot.home + np.deg2rad(5) * np.sin(2 * t), 2.0, progress=False)
     assert log.metadata["crash"] is None
     residual = np.max(np.abs(plant.robot.loop.residual(plant.q)))
     assert residual < 1e-11
@@ -220,11 +214,14 @@ def test_the_needle_tip_is_logged(built) -> None:
 
 
 def test_an_interrupted_run_keeps_what_it_simulated(tmp_path, built) -> None:
-    class Interrupting(HoldPD):
+    class Interrupting:
+        def __init__(self, plant: Plant) -> None:
+            self.pd = hold_pd(plant)
+
         def update(self, t, theta, reference):
             if t >= 0.25:
                 raise KeyboardInterrupt
-            return super().update(t, theta, reference)
+            return self.pd.update(t, theta, reference)
 
     plant = Plant(built, seed=1)
     with pytest.raises(KeyboardInterrupt):
@@ -237,7 +234,7 @@ def test_an_interrupted_run_keeps_what_it_simulated(tmp_path, built) -> None:
     # checkpoints during a run that goes through, and the final save
     plant = Plant(built, seed=1)
     plant.run(
-        HoldPD(plant),
+        hold_pd(plant),
         np.tile(plant.robot.home, (300, 1)),
         0.3,
         progress=False,
@@ -267,7 +264,7 @@ def test_errors(built) -> None:
 
 def test_motion_capture_noise_and_rate(built) -> None:
     plant = Plant(built, seed=1)
-    log = plant.run(HoldPD(plant), np.tile(plant.robot.home, (2000, 1)), 2.0, progress=False)
+    log = plant.run(hold_pd(plant), np.tile(plant.robot.home, (2000, 1)), 2.0, progress=False)
     mocap = MotionCapture(plant.robot, seed=5)
     recording = mocap.capture(log)
     assert recording.t.size == 20  # 10 Hz over the 2 s logged (0 to 1.999 s)

@@ -528,7 +528,7 @@ class Plant:
         duration: float,
         *,
         progress: bool = True,
-        tip_every: int = 10,
+        tip_every: int = 20,
         stream: TextIO | None = None,
         save_to: str | os.PathLike[str] | None = None,
         checkpoint_every: float = 10.0,
@@ -541,8 +541,9 @@ class Plant:
                 sampled at the control period (held at its last row beyond its end).
             duration: robot time [s].
             progress: report progress (percent, real-time factor) on ``stream`` (stderr).
-            tip_every: log the needle tips every this many samples (the measured tip needs the
-                nominal robot's closure, ~60 us).
+            tip_every: log the needle tips every this many samples (default: 50 Hz at 1 kHz; the
+                measured tip needs the nominal robot's closure, ~45 us, a tenth of a period at
+                every sample).
             stream: where progress goes (default stderr).
             save_to: if given, the log is saved there (``Log.save``) every ``checkpoint_every``
                 seconds of robot time, at the end, and if the run is interrupted (Ctrl-C) or fails,

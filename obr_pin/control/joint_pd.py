@@ -1,0 +1,115 @@
+"""A joint-space PD on the encoder angles with gravity feed-forward, in motor torques.
+
+    tau = Kp (theta_ref - theta) - Kd dtheta_f + G(theta or theta_ref) + bias      [N m, link side]
+    u = r tau                                                                     [N m, motor side]
+
+(G the gravity torque of the model the controller is given, thesis eq. 24; r the gear ratios it
+believes, thesis Table 3). The rate dtheta_f is the finite difference of the measured angles over
+the control period, optionally through a first-order low-pass filter (backward Euler): the raw
+difference of quantised encoder angles jumps by a whole count per period, which the D gain turns
+into torque chatter. It is the simplest controller that holds the robot against gravity and follows
+a slow joint reference; the friction it leaves is what integral action and friction compensation
+are for.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from obr_pin.errors import InputError
+from obr_pin.robot import Robot
+from obr_pin.validation import finite_vector, positive_number
+
+__all__ = ["JointPD"]
+
+FloatArray = npt.NDArray[np.float64]
+
+_GRAVITY = ("measured", "reference", "none")
+
+
+class JointPD:
+    """PD + gravity feed-forward; a controller for :meth:`obr_pin.sim.Plant.run`.
+
+    Args:
+        robot: the model the controller believes (the nominal robot, never the plant's truth).
+        gear_ratio: the gear ratios it believes (5,) [-]: motor torque = ratio x link torque.
+        kp: proportional gain(s) [N m/rad, link side], a number or (5,).
+        kd: derivative gain(s) [N m s/rad, link side].
+        period: the control period [s] (the finite difference's step).
+        rate_cutoff: the rate filter's cutoff [Hz], below the Nyquist frequency 1 / (2 period);
+            None for the raw difference.
+        gravity: the feed-forward G at the ``"measured"`` angles, at the ``"reference"``, or
+            ``"none"``. Each evaluation costs a closure of the model (~100 us).
+        bias: a constant link torque (5,) [N m] added, e.g. G at a fixed pose as a cheap
+            feed-forward for small motions.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        gear_ratio: npt.ArrayLike,
+        *,
+        kp: float | npt.ArrayLike = 10.0,
+        kd: float | npt.ArrayLike = 0.2,
+        period: float = 1e-3,
+        rate_cutoff: float | None = 50.0,
+        gravity: Literal["measured", "reference", "none"] = "measured",
+        bias: npt.ArrayLike | None = None,
+    ) -> None:
+        self.robot = robot
+        self.gear_ratio = finite_vector(gear_ratio, 5, "gear_ratio")
+        if np.any(self.gear_ratio <= 0.0):
+            raise InputError(f"gear_ratio must be positive, not {self.gear_ratio.tolist()}")
+        self.kp = _gain(kp, "kp")
+        self.kd = _gain(kd, "kd")
+        self.period = positive_number(period, "period", "in seconds")
+        if rate_cutoff is None:
+            self.blend = 1.0
+        else:
+            cutoff = positive_number(rate_cutoff, "rate_cutoff", "in Hz")
+            nyquist = 0.5 / self.period
+            if cutoff >= nyquist:
+                raise InputError(f"rate_cutoff must be below the Nyquist frequency {nyquist:g} Hz, not {cutoff:g}")
+            time_constant = 1.0 / (2.0 * math.pi * cutoff)  # [s]
+            self.blend = self.period / (time_constant + self.period)  # [-] 0.24 at 1 kHz and 50 Hz
+        if gravity not in _GRAVITY:
+            raise InputError(f"gravity must be one of {_GRAVITY}, not {gravity!r}")
+        self.gravity = gravity
+        self.bias = np.zeros(5) if bias is None else finite_vector(bias, 5, "bias")
+        self._has_bias = bool(np.any(self.bias != 0.0))
+        self._inverse_period = 1.0 / self.period
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous sample (the rate restarts from zero)."""
+        self._previous: FloatArray | None = None
+        self.rate = np.zeros(5)
+
+    def update(self, t: float, measured_theta: FloatArray, reference: FloatArray) -> FloatArray:
+        """Motor torques (5,) [N m] for the measured angles and the reference [rad] at time t [s]."""
+        theta = finite_vector(measured_theta, 5, "measured_theta")
+        target = finite_vector(reference, 5, "reference")
+        if self._previous is not None:
+            difference = (theta - self._previous) * self._inverse_period
+            self.rate = difference if self.blend == 1.0 else self.rate + self.blend * (difference - self.rate)
+        self._previous = theta.copy()
+        tau = self.kp * (target - theta) - self.kd * self.rate
+        if self._has_bias:
+            tau += self.bias
+        if self.gravity == "measured":
+            tau = tau + self.robot.gravity_torque(theta, check_limits=False)
+        elif self.gravity == "reference":
+            tau = tau + self.robot.gravity_torque(target, check_limits=False)
+        return self.gear_ratio * tau
+
+
+def _gain(value: float | npt.ArrayLike, name: str) -> FloatArray:
+    gain = np.broadcast_to(np.asarray(value, dtype=float), (5,)).copy() if np.ndim(value) == 0 else value
+    gain = finite_vector(gain, 5, name)
+    if np.any(gain < 0.0):
+        raise InputError(f"{name} must be >= 0, not {gain.tolist()}")
+    return gain

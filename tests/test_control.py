@@ -1,0 +1,96 @@
+"""The joint PD with gravity feed-forward: its law, its rate filter, its errors, and the robot it holds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import obr_pin
+from obr_pin.control import JointPD
+from obr_pin.errors import InputError
+from obr_pin.sim import Plant, as_built, nominal
+
+
+@pytest.fixture(scope="module")
+def design():
+    params = nominal()
+    return params, obr_pin.load(**dict(params.model_overrides))
+
+
+def test_the_law_in_motor_torques(design) -> None:
+    params, robot = design
+    kp, kd, bias = np.array([1.0, 2.0, 3.0, 4.0, 5.0]), 0.5, np.full(5, 0.01)
+    controller = JointPD(robot, params.gear_ratio, kp=kp, kd=kd, rate_cutoff=None, gravity="none", bias=bias)
+    theta, reference = robot.home.copy(), robot.home + 0.01
+    # first sample: no rate yet
+    np.testing.assert_allclose(controller.update(0.0, theta, reference), params.gear_ratio * (kp * 0.01 + bias))
+    moved = theta + 1e-4
+    expected = params.gear_ratio * (kp * (reference - moved) - kd * 1e-4 / 1e-3 + bias)
+    # the difference of angles near 4 rad loses ~1e-15 rad, divided by the 1 ms period
+    np.testing.assert_allclose(controller.update(1e-3, moved, reference), expected, rtol=0, atol=1e-12)
+    controller.reset()
+    np.testing.assert_allclose(
+        controller.update(0.0, moved, reference), params.gear_ratio * (kp * (reference - moved) + bias)
+    )
+
+
+def test_gravity_feed_forward_at_the_measured_or_the_reference_angles(design) -> None:
+    params, robot = design
+    theta, reference = robot.home + np.deg2rad(2.0), robot.home - np.deg2rad(3.0)
+    for gravity, at in (("measured", theta), ("reference", reference)):
+        controller = JointPD(robot, params.gear_ratio, kp=0.0, kd=0.0, gravity=gravity)
+        np.testing.assert_allclose(
+            controller.update(0.0, theta, reference), params.gear_ratio * robot.gravity_torque(at), rtol=1e-12
+        )
+
+
+def test_the_rate_filter_is_first_order(design) -> None:
+    """A ramp of slope s: after m differences the filtered rate is s (1 - (1 - a)^m), a the blend
+    period / (1 / (2 pi f_c) + period); 0.24 at 1 kHz and 50 Hz."""
+    params, robot = design
+    controller = JointPD(robot, params.gear_ratio, rate_cutoff=50.0, gravity="none")
+    blend = 1e-3 / (1.0 / (2 * np.pi * 50.0) + 1e-3)
+    assert controller.blend == pytest.approx(blend) and 0.23 < blend < 0.25
+    slope = np.array([0.1, -0.2, 0.3, 0.0, 1.0])  # [rad/s]
+    for k in range(30):
+        controller.update(k * 1e-3, robot.home + slope * k * 1e-3, robot.home)
+    np.testing.assert_allclose(controller.rate, slope * (1.0 - (1.0 - blend) ** 29), rtol=1e-9)
+
+
+def test_it_holds_the_simulated_robot_within_its_friction_band(design) -> None:
+    """Under the PD (nominal model, design ratios) the as-built robot settles where the friction
+    allows: within stiction / (r kp) of the reference on each axis, plus two encoder counts, with
+    every motor stuck (the links still ring faintly on their tendons)."""
+    params, robot = design
+    built = as_built(seed=2)
+    plant = Plant(built, seed=2)
+    kp = 10.0
+    controller = JointPD(robot, params.gear_ratio, kp=kp, kd=0.2)
+    target = robot.home + np.deg2rad([3.0, -2.0, 4.0, -3.0, 2.0])
+    plant.reset(robot.home)
+    log = plant.run(controller, np.tile(target, (1, 1)), 2.0, progress=False, tip_every=1000)
+    assert log.metadata["crash"] is None
+    count = 2 * np.pi / built.encoder_counts * built.gear_ratio  # one encoder count at the link [rad]
+    band = built.friction.stiction.max(axis=1) / (built.gear_ratio * kp) + 2 * count
+    error = np.abs(log.theta[-1] - target)
+    assert np.all(error < band), (np.rad2deg(error), np.rad2deg(band))
+    assert np.all(log.motor_angle[-200:] == log.motor_angle[-1])  # stuck for the last 0.2 s
+
+
+def test_errors(design) -> None:
+    params, robot = design
+    with pytest.raises(InputError, match="gear_ratio"):
+        JointPD(robot, params.gear_ratio[:4])
+    with pytest.raises(InputError, match="kp"):
+        JointPD(robot, params.gear_ratio, kp=-1.0)
+    with pytest.raises(InputError, match="Nyquist"):
+        JointPD(robot, params.gear_ratio, rate_cutoff=600.0)
+    with pytest.raises(InputError, match="period"):
+        JointPD(robot, params.gear_ratio, period=True)
+    with pytest.raises(InputError, match="gravity"):
+        JointPD(robot, params.gear_ratio, gravity="model")  # type: ignore[arg-type]
+    controller = JointPD(robot, params.gear_ratio)
+    with pytest.raises(InputError, match="measured_theta"):
+        controller.update(0.0, robot.home[:3], robot.home)
+    with pytest.raises(InputError, match="finite"):
+        controller.update(0.0, robot.home, np.full(5, np.nan))
