@@ -106,6 +106,7 @@ def main() -> None:
     seconds = 0.2 if args.quick else args.seconds
     repeat = 1 if args.quick else max(1, args.repeat)
 
+    clean_run(0.05, args.substeps)  # warm-up: numba loads its compiled kernels on first use
     costs, elapsed, periods = breakdown(min(seconds, 3.0), args.substeps)
     print(f"per-period cost, instrumented run of {periods} periods, {args.substeps} integration step(s) each:")
     for name, value in sorted(costs.items(), key=lambda item: -item[1]):
