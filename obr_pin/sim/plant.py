@@ -41,7 +41,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 import numpy.typing as npt
@@ -52,11 +52,12 @@ from obr_pin.closed_loop import ClosureBasis
 from obr_pin.errors import InputError, ModelError, ObrPinError, PlantCrashedError
 from obr_pin.robot import Robot, load
 from obr_pin.sim import _kernels
+from obr_pin.sim.linear import LinearisedPlant, collocated_frf, linearise
 from obr_pin.sim.log import Log
 from obr_pin.sim.parameters import PlantParameters, as_built, nominal
 from obr_pin.validation import finite_vector
 
-__all__ = ["Controller", "LinearisedPlant", "Plant"]
+__all__ = ["Controller", "Plant"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -67,15 +68,6 @@ class Controller(Protocol):
     def update(self, t: float, measured_theta: FloatArray, reference: FloatArray) -> npt.ArrayLike:
         """Motor torques [N m] for time t [s], link angles from the encoders and the reference [rad]."""
         ...
-
-
-class LinearisedPlant(NamedTuple):
-    """``inertia x'' + damping x' + stiffness x = force`` (10 x 10 each; x = link angles, motor
-    angles [rad]; see :meth:`Plant.linearised`)."""
-
-    inertia: FloatArray
-    damping: FloatArray
-    stiffness: FloatArray
 
 
 @dataclass(frozen=True)
@@ -298,56 +290,15 @@ class Plant:
         return pin.updateFramePlacement(self._model, self._data, self._tip_frame).translation.copy()
 
     def linearised(self, *, theta: npt.ArrayLike | None = None, gravity: bool = True) -> LinearisedPlant:
-        """The plant linearised at rest at ``theta`` [rad] (default home), friction left out.
-
-        Coordinates x = (theta - theta0, phi - phi0) (links, then motors; rad), forces
-        (link torques, motor torques) [N m]: ``inertia x'' + damping x' + stiffness x = force``, with
-        the links' mass matrix M and, if ``gravity``, gravity's stiffness dG/dtheta, the motors' J_m,
-        and the tendons (k, c) between r phi and theta.
-        """
-        p, robot = self.params, self.robot
-        theta0 = robot.home if theta is None else finite_vector(theta, 5, "theta")
-        mass = robot.mass_matrix(theta0)
-        step = 1e-6
-        gravity_stiffness = np.zeros((5, 5))
-        if gravity:
-            gravity_stiffness = np.column_stack(
-                [
-                    (
-                        robot.gravity_torque(theta0 + step * e, check_limits=False)
-                        - robot.gravity_torque(theta0 - step * e, check_limits=False)
-                    )
-                    / (2 * step)
-                    for e in np.eye(5)
-                ]
-            )
-        r, k, c = np.diag(p.gear_ratio), np.diag(p.tendon_stiffness), np.diag(p.tendon_damping)
-        inertia = np.block([[mass, np.zeros((5, 5))], [np.zeros((5, 5)), np.diag(p.rotor_inertia)]])
-        stiffness = np.block([[gravity_stiffness + k, -k @ r], [-r @ k, r @ k @ r]])
-        damping = np.block([[c, -c @ r], [-r @ c, r @ c @ r]])
-        return LinearisedPlant(inertia, damping, stiffness)
+        """This plant linearised at rest at ``theta`` [rad] (default home): see :func:`linearise`."""
+        return linearise(self.robot, self.params, theta=theta, gravity=gravity)
 
     def linearised_frf(
         self, frequencies: npt.ArrayLike, axis: int, *, theta: npt.ArrayLike | None = None, gravity: bool = True
     ) -> npt.NDArray[np.complex128]:
-        """Collocated frequency response motor torque -> motor angle of ``axis`` (0-4) [rad/(N m)].
-
-        Of :meth:`linearised` (the other motors unforced). Between the hanging links' pendulum modes
-        (1-3 Hz, gone without gravity) and the first antiresonance sqrt(k / J_link) it is close to a
-        pure inertia, -1 / (J w^2).
-        """
-        if axis not in range(5):
-            raise InputError(f"axis must be 0-4, not {axis}")
-        linear = self.linearised(theta=theta, gravity=gravity)
-        force = np.zeros(10)
-        force[5 + axis] = 1.0
-        omegas = 2 * np.pi * np.asarray(frequencies, dtype=float)
-        return np.array(
-            [
-                np.linalg.solve(-(w**2) * linear.inertia + 1j * w * linear.damping + linear.stiffness, force)[5 + axis]
-                for w in omegas
-            ]
-        )
+        """Collocated frequency response motor torque -> motor angle of ``axis`` (0-4) [rad/(N m)]
+        of :meth:`linearised` (the other motors unforced); see :func:`collocated_frf`."""
+        return collocated_frf(self.linearised(theta=theta, gravity=gravity), frequencies, axis)
 
     # ------------------------------------------------------------------ stepping
     def step(self, motor_torque: npt.ArrayLike) -> FloatArray:
