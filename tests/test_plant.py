@@ -10,7 +10,7 @@ from scipy import signal
 import obr_pin
 from obr_pin.control import JointPD
 from obr_pin.errors import InputError, PlantCrashedError
-from obr_pin.sim import Log, MotionCapture, Plant, as_built, nominal
+from obr_pin.sim import Log, MotionCapture, Plant, _kernels, as_built, nominal
 from obr_pin.sim.parameters import ANTIRESONANCE_HZ
 
 
@@ -130,6 +130,24 @@ def test_encoder_quantisation_and_saturation(built) -> None:
     huge = np.array([10.0, -10.0, 10.0, -10.0, 10.0])
     plant.step(huge)
     np.testing.assert_array_equal(plant._pending, np.sign(huge) * built.peak_torque)
+    # the nearest count, not a floor: 0.4 and 0.6 of a count from the homing pose
+    for fraction, counts in ((0.4, 0), (0.6, 1), (-0.6, -1)):
+        plant._motor_angle = plant._zero + fraction * step
+        np.testing.assert_allclose(plant.encoder_angles() / step, counts, atol=1e-9)
+
+
+def test_the_saturation_flag_goes_with_the_torque_it_clipped(built) -> None:
+    """A command over the peak at sample 5 is applied, clipped, in period 6: both logged on row 6."""
+
+    class Kick:
+        def update(self, t, theta, reference):
+            return np.full(5, 10.0) if round(t * 1e3) == 5 else np.zeros(5)
+
+    plant = Plant(built, seed=1)
+    log = plant.run(Kick(), np.tile(plant.robot.home, (1, 1)), 0.01, progress=False)
+    assert not log.saturated[5].any() and log.saturated[6].all() and not log.saturated[7].any()
+    np.testing.assert_array_equal(log.applied[6], built.peak_torque)
+    np.testing.assert_array_equal(log.command[5], np.full(5, 10.0))
 
 
 def test_thermal_limit_is_checked_on_the_rms_torque(built) -> None:
@@ -347,3 +365,18 @@ def test_two_proximal_iterations_solve_the_closed_loop_dynamics(built) -> None:
             plant._model, plant._data, q, v, plant._torque_full, plant._constraints, plant._constraint_data, converged
         )
         np.testing.assert_allclose(fast, reference, rtol=0, atol=1e-12 * np.max(np.abs(reference)))
+
+
+def test_sliding_friction_is_the_law_at_the_sliding_speed(built) -> None:
+    """A motor sliding at w under a constant drive torque equal to its friction f(w) keeps w through
+    a kick: the friction impulse is taken at the speed after it (backward Euler), so steady sliding
+    shows the law itself, with no bias from the step size (the explicit level at the speed before
+    friction shifted the RE 30's Stribeck curve by ~0.9 rad/s at 1 ms)."""
+    plant = Plant(built, seed=1)
+    half_step = 0.5 * plant.control_period
+    for w in (0.5, 2.0, -3.0, 40.0, -60.0):  # motor side [rad/s]
+        speed = np.full(5, w)
+        torque = np.array([np.sign(w) * built.friction.axis_level(i, w) for i in range(5)])
+        after, energy = np.zeros(5), np.zeros(2)
+        _kernels._motor_kick(speed, torque, np.zeros(5), half_step, plant._drive, plant._friction, after, energy)
+        np.testing.assert_allclose(after, speed, rtol=1e-10)  # the fixed-point iteration's tolerance

@@ -75,18 +75,34 @@ def _motor_kick(
     energy: np.ndarray,
 ) -> None:
     """Motor speeds after a half step h of command, tendon reaction and set-valued friction (see
-    ``Plant._substep``); energy[0] += input work, energy[1] += friction loss [J]."""
+    ``Plant._substep``); energy[0] += input work, energy[1] += friction loss [J].
+
+    Backward Euler in the friction: J (w1 - free) = -h f(w1), f set-valued at rest. The motor
+    sticks (w1 = 0) when the impulse the other torques give, J free, is within the stiction
+    impulse h F_s of that direction; otherwise it slides on with the slip level at its new speed,
+    w1 = free -+ h f(w1) / J, solved by fixed-point iteration (contraction h |f'| / J ~ 0.1 here).
+    """
     for i in range(speed.shape[0]):
         ratio, inertia = drive[0, i], drive[3, i]
         w0 = speed[i]
         free = w0 + h * (torque[i] - ratio * tendon[i]) / inertia
         w1 = 0.0
         if free != 0.0:
-            stop = h * slip_level(friction, i, free) / inertia  # the speed the friction impulse can take
-            if free > stop:
-                w1 = free - stop
-            elif free < -stop:
-                w1 = free + stop
+            side = 0 if free > 0.0 else 1
+            sign = 1.0 if free > 0.0 else -1.0
+            if abs(free) > h * friction[i, 2 + side] / inertia:  # beyond stiction: it slides
+                w1 = free - sign * h * slip_level(friction, i, free) / inertia
+                for _ in range(8):
+                    if sign * w1 <= 0.0:  # the slip level would stop it: it sticks at rest
+                        w1 = 0.0
+                        break
+                    updated = free - sign * h * slip_level(friction, i, w1) / inertia
+                    converged = abs(updated - w1) <= 1e-13 + 1e-12 * abs(w1)
+                    w1 = updated
+                    if converged:
+                        break
+                if sign * w1 < 0.0:
+                    w1 = 0.0
         mean = 0.5 * (w0 + w1)
         energy[0] += h * torque[i] * mean
         energy[1] += inertia * (free - w1) * mean

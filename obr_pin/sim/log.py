@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,8 @@ class Log:
         motor_angle: (N, 5) true motor angles (motor side).
         command: (N, 5) motor torques the controller asked for.
         applied: (N, 5) motor torques the drives applied during the period (one sample late, saturated).
-        saturated: (N, 5) whether that period's command exceeded the peak torque.
+        saturated: (N, 5) whether ``applied`` in that period was clipped at the peak torque (so row k
+            flags the command of row k - 1).
         tip_t, tip_true, tip_measured: (M,) times and (M, 3) needle tips, true and from the encoders
             through the nominal model (NaN where the nominal model cannot close that pose).
         metadata: parameters (``model_overrides``: the xacro arguments of the simulated robot), seed,
@@ -125,13 +127,16 @@ class Log:
         return np.linalg.norm(self.tip_measured - self.tip_true, axis=1)
 
     def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
-        """Write ``path`` (.npz) and ``path`` with .json (metadata), each atomically."""
-        base = Path(path).with_suffix("")
+        """Write ``path`` (.npz) and ``path`` with .json (metadata), each atomically.
+
+        ``path`` may end in .npz or .json or in neither (``run_0.5Hz`` gives ``run_0.5Hz.npz``)."""
+        base = _base(path)
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **{name: getattr(self, name) for name in (*_SERIES, *_TIPS)})
-        data_path = write_atomic(base.with_suffix(".npz"), lambda file: file.write(buffer.getvalue()))
+        data_path = write_atomic(base.with_name(base.name + ".npz"), lambda file: file.write(buffer.getvalue()))
         meta = {"format": _FORMAT, **self.metadata}
-        meta_path = write_text_atomic(base.with_suffix(".json"), json.dumps(meta, indent=2, default=str) + "\n")
+        text = json.dumps(meta, indent=2, default=str) + "\n"
+        meta_path = write_text_atomic(base.with_name(base.name + ".json"), text)
         return data_path, meta_path
 
     @classmethod
@@ -141,19 +146,31 @@ class Log:
         Raises:
             ParameterError: a file is missing, is not such a log, or its arrays do not fit together.
         """
-        base = Path(path).with_suffix("")
+        base = _base(path)
+        data_path, meta_path = base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
         try:
-            meta = json.loads(base.with_suffix(".json").read_text())
-            arrays = np.load(base.with_suffix(".npz"))
-        except (OSError, ValueError) as error:
+            meta = json.loads(meta_path.read_text())
+            with np.load(data_path) as arrays:  # no pickles: object arrays raise here
+                missing = [name for name in (*_SERIES, *_TIPS) if name not in arrays]
+                values = {name: np.asarray(arrays[name]) for name in (*_SERIES, *_TIPS) if name in arrays}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
             raise ParameterError(f"cannot read the log {base}: {error}") from None
-        if meta.get("format") != _FORMAT:
-            raise ParameterError(f"{base}.json is not an obr-pin simulation log (format {meta.get('format')!r})")
-        missing = [name for name in (*_SERIES, *_TIPS) if name not in arrays]
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+            raise ParameterError(f"{meta_path} is not an obr-pin simulation log (format {found!r})")
         if missing:
-            raise ParameterError(f"{base}.npz lacks {missing}")
-        values = {name: arrays[name] for name in (*_SERIES, *_TIPS)}
-        if any(len(values[name]) != len(values["t"]) for name in _SERIES):
-            raise ParameterError(f"{base}.npz: the series have different lengths")
+            raise ParameterError(f"{data_path} lacks {missing}")
+        samples, tips = len(values["t"]), len(values["tip_t"])
+        shapes = {name: (samples, 5) for name in _SERIES} | {"t": (samples,), "tip_t": (tips,)}
+        shapes |= {"tip_true": (tips, 3), "tip_measured": (tips, 3)}
+        wrong = {name: values[name].shape for name, shape in shapes.items() if values[name].shape != shape}
+        if wrong:
+            raise ParameterError(f"{data_path}: arrays of the wrong shape {wrong} for {samples} samples, {tips} tips")
         meta.pop("format")
         return cls(**values, metadata=meta)
+
+
+def _base(path: str | os.PathLike[str]) -> Path:
+    """``path`` without a .npz or .json suffix (other dots belong to the name)."""
+    base = Path(path)
+    return base.with_suffix("") if base.suffix in (".npz", ".json") else base

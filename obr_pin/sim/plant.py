@@ -199,7 +199,8 @@ class Plant:
         self._pending = np.zeros(5)
         self._pending_spare = np.zeros(5)
         self._applied = np.zeros(5)
-        self._saturated = np.zeros(5, dtype=bool)
+        self._saturated = np.zeros(5, dtype=bool)  # whether the torque applied this period was clipped
+        self._pending_saturated = np.zeros(5, dtype=bool)  # and the pending one
         self._zero = self._home / self.params.gear_ratio  # motor angles at the homing pose
         self.time = 0.0
         self._ticks = 0
@@ -318,8 +319,10 @@ class Plant:
     def _advance(self, command: FloatArray) -> FloatArray:
         """:meth:`step` for a checked command."""
         applied, pending = self._pending, self._pending_spare
-        _kernels.saturate(command, self._peak, pending, self._saturated)  # the drives saturate (logged)
+        clipped, pending_clipped = self._pending_saturated, self._saturated
+        _kernels.saturate(command, self._peak, pending, pending_clipped)  # the drives saturate (logged)
         self._pending, self._pending_spare, self._applied = pending, applied, applied
+        self._pending_saturated, self._saturated = pending_clipped, clipped  # flags of what is applied now
         for _ in range(self.substeps):
             self._substep(applied)
         self._ticks += 1
