@@ -29,7 +29,10 @@ def finite_vector(value: npt.ArrayLike, size: int, name: str) -> FloatArray:
     if np.iscomplexobj(value):
         raise InputError(f"{name} must be real, got complex values {np.asarray(value).tolist()}")
     try:
-        array = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
+        if raw.dtype.kind not in "iuf":  # strings, bools, objects: not numbers, however they would convert
+            raise TypeError
+        array = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
         raise InputError(f"{name} must be an array of {size} numbers, not {value!r}") from None
     if array.shape != (size,):

@@ -204,6 +204,27 @@ def test_log_saves_and_loads(tmp_path, built) -> None:
     np.savez(tmp_path / "bad.npz", t=np.zeros(1))
     with pytest.raises(obr_pin.errors.ParameterError, match="not an obr-pin simulation log"):
         Log.load(tmp_path / "bad")
+    # dotted names are names: a sweep's runs do not overwrite each other
+    log.save(tmp_path / "sine_0.5Hz")
+    log.head(50).save(tmp_path / "sine_0.7Hz.npz")
+    assert Log.load(tmp_path / "sine_0.5Hz").t.size == 100 and Log.load(tmp_path / "sine_0.7Hz.json").t.size == 50
+    # corrupt or malformed files are ParameterErrors, whatever broke
+    (tmp_path / "cut.json").write_text((tmp_path / "run.json").read_text())
+    (tmp_path / "cut.npz").write_bytes((tmp_path / "run.npz").read_bytes()[:200])
+    (tmp_path / "list.json").write_text("[1, 2]")
+    (tmp_path / "list.npz").write_bytes((tmp_path / "run.npz").read_bytes())
+    arrays = {name: getattr(log, name) for name in ("t", "reference", "measured", "dtheta", "motor_angle")}
+    arrays |= {name: getattr(log, name) for name in ("command", "applied", "saturated", "tip_t", "tip_true")}
+    np.savez(tmp_path / "shape.npz", **arrays, theta=log.theta[:, :3], tip_measured=log.tip_measured)
+    (tmp_path / "shape.json").write_text((tmp_path / "run.json").read_text())
+    for name, message in (
+        ("cut", "cannot read"),
+        ("list", "not an obr-pin"),
+        ("shape", "wrong shape"),
+        ("none", "cannot read"),
+    ):
+        with pytest.raises(obr_pin.errors.ParameterError, match=message):
+            Log.load(tmp_path / name)
 
 
 def test_drift_stays_below_a_nanometre_over_a_minute(built) -> None:
@@ -276,8 +297,39 @@ def test_errors(built) -> None:
     assert plant.crashed is not None
     with pytest.raises(PlantCrashedError, match="must be reset"):
         plant.step(np.zeros(5))
+    with pytest.raises(PlantCrashedError, match="must be reset"):  # nor may a run go on past the stop
+        plant.run(hold_pd(plant), np.tile(plant.robot.home, (1, 1)), 0.01, progress=False)
     plant.reset(plant.robot.home)
     plant.step(np.zeros(5))
+    # malformed commands, references, durations and settings
+    for command in (["1", "0", "0", "0", "0"], [True] * 5, np.zeros(5, dtype=complex)):
+        with pytest.raises(InputError):
+            plant.step(command)
+    hold = hold_pd(plant)
+    for reference in (np.zeros((0, 5)), np.zeros((3, 5), dtype=complex), "home", np.full((2, 5), np.inf)):
+        with pytest.raises(InputError, match="reference"):
+            plant.run(hold, reference, 0.01, progress=False)
+    for duration in ("1", 0.0004, -1.0, np.nan):
+        with pytest.raises(InputError, match="duration"):
+            plant.run(hold, np.tile(plant.robot.home, (1, 1)), duration, progress=False)
+    for settings in ({"substeps": 2.5}, {"substeps": True}, {"seed": -1}, {"baumgarte": (np.nan, 1.0)}):
+        with pytest.raises(InputError):
+            Plant(built, **settings)
+
+
+def test_a_controller_cannot_change_what_is_logged(built) -> None:
+    class Meddling:
+        def update(self, t, theta, reference):
+            theta += 1.0  # edits its inputs in place
+            reference += 1.0
+            return np.zeros(5)
+
+    plant = Plant(built, seed=1)
+    table = np.tile(plant.robot.home, (3, 1))
+    log = plant.run(Meddling(), table, 0.003, progress=False)
+    np.testing.assert_array_equal(table, np.tile(plant.robot.home, (3, 1)))
+    np.testing.assert_array_equal(log.reference, table)
+    assert np.all(np.abs(log.measured - plant.robot.home) < 0.01)
 
 
 def test_motion_capture_noise_and_rate(built) -> None:

@@ -36,6 +36,7 @@ encoders count ``encoder_counts`` per motor revolution from the homing pose
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import sys
 import time
@@ -55,7 +56,7 @@ from obr_pin.sim import _kernels
 from obr_pin.sim.linear import LinearisedPlant, collocated_frf, linearise
 from obr_pin.sim.log import Log
 from obr_pin.sim.parameters import PlantParameters, as_built, nominal
-from obr_pin.validation import finite_vector
+from obr_pin.validation import finite_vector, positive_number
 
 __all__ = ["Controller", "Plant"]
 
@@ -108,13 +109,14 @@ class Plant:
         nominal_params: PlantParameters | None = None,
         baumgarte: tuple[float, float] = (400.0, 40.0),
     ) -> None:
-        if not (control_period > 0 and math.isfinite(control_period)) or substeps < 1:
-            raise InputError(f"control_period must be > 0 and substeps >= 1, not {control_period}, {substeps}")
+        self.control_period = positive_number(control_period, "control_period", "in seconds")
+        self.substeps = _count(substeps, "substeps", low=1)
+        self.seed = _count(seed, "seed", low=0)
+        gains = np.asarray(baumgarte)
+        if gains.shape != (2,) or gains.dtype.kind not in "iuf" or not np.all(np.isfinite(gains)) or np.any(gains < 0):
+            raise InputError(f"baumgarte must be two finite gains >= 0 (Kp [1/s^2], Kd [1/s]), not {baumgarte!r}")
         self.params = params if params is not None else as_built(seed=seed)
         self.nominal_params = nominal_params if nominal_params is not None else nominal()
-        self.seed = seed
-        self.control_period = float(control_period)
-        self.substeps = int(substeps)
         self._substep_dt = self.control_period / self.substeps
         self.robot: Robot = load(rotor_as_armature=False, **dict[str, Any](self.params.model_overrides))
         model = self.robot.model
@@ -124,7 +126,7 @@ class Plant:
         self._constraint_data = pin.StdVec_RigidConstraintData()
         for constraint in self.robot.constraint_models:
             copy = pin.RigidConstraintModel(constraint)
-            copy.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(*baumgarte))
+            copy.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(*gains.astype(float)))
             self._constraints.append(copy)
             self._constraint_data.append(copy.createData())
         pin.initConstraintDynamics(model, self._data, self._constraints, self._constraint_data)
@@ -507,12 +509,13 @@ class Plant:
         Returns:
             The :class:`~obr_pin.sim.log.Log`; if the robot crashed, the log ends there and says why.
         """
-        if not (duration > 0 and math.isfinite(duration)):
-            raise InputError(f"duration must be a positive number of seconds, not {duration}")
-        samples = round(duration / self.control_period)
-        table = None if callable(reference) else np.asarray(reference, dtype=float)
-        if table is not None and (table.ndim != 2 or table.shape[1] != 5 or not np.all(np.isfinite(table))):
-            raise InputError(f"reference must be a function of t or a finite (N, 5) array, got shape {table.shape}")
+        if self._crash is not None:
+            raise PlantCrashedError(f"the robot crashed at t = {self.time:.3f} s and must be reset: {self._crash}")
+        seconds = positive_number(duration, "duration", "in seconds")
+        samples = math.floor(seconds / self.control_period + 0.5)
+        if samples < 1:
+            raise InputError(f"duration {seconds} s is shorter than one control period ({self.control_period} s)")
+        table = None if callable(reference) else _reference_table(reference)
         nominal_robot = load(**dict[str, Any](self.nominal_params.model_overrides))
         log = Log.allocate(samples, tip_every=tip_every)
         self._describe_run(log)
@@ -578,7 +581,7 @@ class Plant:
                     ref = table[min(k, len(table) - 1)]
                 else:
                     ref = _command(reference(t), name="reference")  # type: ignore[operator]
-                command = _command(controller.update(t, measured, ref))
+                command = _command(controller.update(t, measured.copy(), ref.copy()))  # it may not edit the log
                 log.record(k, t, ref, measured, self._q[axes], self._v[axes], self._motor_angle, command)
                 if k % tip_every == 0:
                     try:
@@ -609,6 +612,27 @@ class Plant:
         self._describe_run(partial)
         partial.metadata["partial"] = why
         partial.save(path)
+
+
+def _count(value: object, name: str, *, low: int) -> int:
+    """An integer (not a bool) of at least ``low``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < low:
+        raise InputError(f"{name} must be an integer >= {low}, not {value!r}")
+    return int(value)
+
+
+def _reference_table(value: object) -> FloatArray:
+    """A reference given as samples: a finite real (N, 5) array [rad], N >= 1, copied (the
+    controller may not change the caller's table)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf" or raw.ndim != 2 or raw.shape[0] < 1 or raw.shape[1] != 5:
+        raise InputError(
+            f"reference must be a function of t or a real (N, 5) array with N >= 1, got {raw.dtype} {raw.shape}"
+        )
+    table = np.array(raw, dtype=float)
+    if not np.all(np.isfinite(table)):
+        raise InputError("reference must be finite (it has NaN or infinite entries)")
+    return table
 
 
 def _command(value: npt.ArrayLike, *, name: str = "motor_torque") -> FloatArray:
