@@ -81,8 +81,11 @@ def test_errors(design) -> None:
     params, robot = design
     with pytest.raises(InputError, match="gear_ratio"):
         JointPD(robot, params.gear_ratio[:4])
-    with pytest.raises(InputError, match="kp"):
-        JointPD(robot, params.gear_ratio, kp=-1.0)
+    for gain in (-1.0, "10", 1j, [1.0, 2.0]):
+        with pytest.raises(InputError, match="kp"):
+            JointPD(robot, params.gear_ratio, kp=gain)
+    with pytest.raises(InputError, match="Robot"):
+        JointPD(None, params.gear_ratio)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="Nyquist"):
         JointPD(robot, params.gear_ratio, rate_cutoff=600.0)
     with pytest.raises(InputError, match="period"):
@@ -94,3 +97,20 @@ def test_errors(design) -> None:
         controller.update(0.0, robot.home[:3], robot.home)
     with pytest.raises(InputError, match="finite"):
         controller.update(0.0, robot.home, np.full(5, np.nan))
+
+
+def test_it_refuses_another_rate_and_holds_gravity_where_the_model_cannot_close(design, caplog) -> None:
+    params, robot = design
+    controller = JointPD(robot, params.gear_ratio, kp=0.0, kd=0.0)
+    controller.update(0.0, robot.home, robot.home)
+    with pytest.raises(InputError, match="period"):
+        controller.update(0.01, robot.home, robot.home)  # 10 ms later: the D term would be 10x off
+    # 38 deg on the front axes: the needle would leave the front gimbal in the model
+    away = robot.home + np.deg2rad([38.0, 38.0, 0.0, 0.0, 0.0])
+    held = controller.update(1e-3, robot.home, robot.home)
+    with caplog.at_level("WARNING", logger="obr_pin.control.joint_pd"):
+        np.testing.assert_array_equal(controller.update(2e-3, away, away), held)
+        controller.update(3e-3, away, away)
+    assert controller.gravity_failures == 2 and len(caplog.records) == 1  # warned once
+    controller.reset()
+    assert controller.gravity_failures == 0

@@ -14,19 +14,21 @@ are for.
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin.errors import InputError
+from obr_pin.errors import InputError, ObrPinError
 from obr_pin.robot import Robot
 from obr_pin.validation import finite_vector, positive_number
 
 __all__ = ["JointPD"]
 
 FloatArray = npt.NDArray[np.float64]
+_LOG = logging.getLogger(__name__)
 
 _GRAVITY = ("measured", "reference", "none")
 
@@ -38,12 +40,19 @@ class JointPD:
         robot: the model the controller believes (the nominal robot, never the plant's truth).
         gear_ratio: the gear ratios it believes (5,) [-]: motor torque = ratio x link torque.
         kp: proportional gain(s) [N m/rad, link side], a number or (5,).
-        kd: derivative gain(s) [N m s/rad, link side].
-        period: the control period [s] (the finite difference's step).
+        kd: derivative gain(s) [N m s/rad, link side]. The D gain is bounded by the tendon modes
+            near 110 Hz and the DAQ's delay: on the simulated robot kp = 20 with kd = 0.3 rings at
+            the tendon mode, kd = 0.15 does not (at home).
+        period: the control period [s] (the finite difference's step); ``update`` refuses to be
+            called at another rate, which would scale the D term silently.
         rate_cutoff: the rate filter's cutoff [Hz], below the Nyquist frequency 1 / (2 period);
             None for the raw difference.
         gravity: the feed-forward G at the ``"measured"`` angles, at the ``"reference"``, or
-            ``"none"``. Each evaluation costs a closure of the model (~100 us).
+            ``"none"``. Each evaluation costs a closure of the model (~100 us). Where the model
+            cannot close the pose (the needle leaving its gimbal in the model, a singular rhombus),
+            the last G it could compute is held and ``gravity_failures`` counts the periods (a
+            warning is logged the first time): the experiment goes on with a slightly stale
+            feed-forward rather than ending on a pose the real robot reaches.
         bias: a constant link torque (5,) [N m] added, e.g. G at a fixed pose as a cheap
             feed-forward for small motions.
     """
@@ -60,6 +69,8 @@ class JointPD:
         gravity: Literal["measured", "reference", "none"] = "measured",
         bias: npt.ArrayLike | None = None,
     ) -> None:
+        if not isinstance(robot, Robot):
+            raise InputError(f"robot must be an obr_pin Robot (obr_pin.load(...)), not {type(robot).__name__}")
         self.robot = robot
         self.gear_ratio = finite_vector(gear_ratio, 5, "gear_ratio")
         if np.any(self.gear_ratio <= 0.0):
@@ -85,31 +96,47 @@ class JointPD:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous sample (the rate restarts from zero)."""
+        """Forget the previous sample (the rate restarts from zero) and the last gravity torque."""
         self._previous: FloatArray | None = None
+        self._previous_t = math.nan
         self.rate = np.zeros(5)
+        self._gravity = np.zeros(5)
+        self.gravity_failures = 0
 
     def update(self, t: float, measured_theta: FloatArray, reference: FloatArray) -> FloatArray:
         """Motor torques (5,) [N m] for the measured angles and the reference [rad] at time t [s]."""
         theta = finite_vector(measured_theta, 5, "measured_theta")
         target = finite_vector(reference, 5, "reference")
         if self._previous is not None:
+            interval = t - self._previous_t
+            if abs(interval - self.period) > 1e-6 * self.period:
+                raise InputError(
+                    f"JointPD was built for a period of {self.period:g} s but is called {interval:g} s apart "
+                    "(the D term would scale with the mismatch); call reset() after a pause"
+                )
             difference = (theta - self._previous) * self._inverse_period
             self.rate = difference if self.blend == 1.0 else self.rate + self.blend * (difference - self.rate)
-        self._previous = theta.copy()
+        self._previous, self._previous_t = theta.copy(), t
         tau = self.kp * (target - theta) - self.kd * self.rate
         if self._has_bias:
             tau += self.bias
-        if self.gravity == "measured":
-            tau = tau + self.robot.gravity_torque(theta, check_limits=False)
-        elif self.gravity == "reference":
-            tau = tau + self.robot.gravity_torque(target, check_limits=False)
+        if self.gravity != "none":
+            tau = tau + self._feed_forward(theta if self.gravity == "measured" else target)
         return self.gear_ratio * tau
+
+    def _feed_forward(self, pose: FloatArray) -> FloatArray:
+        try:
+            self._gravity = self.robot.gravity_torque(pose, check_limits=False)
+        except ObrPinError as error:
+            if self.gravity_failures == 0:
+                _LOG.warning("JointPD holds its last gravity torque: the model cannot close %s (%s)", pose, error)
+            self.gravity_failures += 1
+        return self._gravity
 
 
 def _gain(value: float | npt.ArrayLike, name: str) -> FloatArray:
-    gain = np.broadcast_to(np.asarray(value, dtype=float), (5,)).copy() if np.ndim(value) == 0 else value
-    gain = finite_vector(gain, 5, name)
+    values: npt.ArrayLike = [value] * 5 if np.ndim(value) == 0 else value  # type: ignore[assignment]
+    gain = finite_vector(values, 5, name)
     if np.any(gain < 0.0):
         raise InputError(f"{name} must be >= 0, not {gain.tolist()}")
     return gain
