@@ -80,7 +80,7 @@ def test_power_balance(built) -> None:
         plant.step(hold + 0.01 * np.sin(2 * np.pi * 3 * k * 1e-3) * np.array([1, -1, 1, 1, -1]))
     balance = plant.work_in - (plant.energy() - start) - plant.dissipated
     # velocity Verlet at 1 ms, friction impulses booked exactly, tendon damping by the trapezoidal
-    # rule: measured 6.9e-4 of the work done (2.0e-4 with 2 steps a period, 4.3e-5 with 4)
+    # rule: measured 6.7e-4 of the work done (2.1e-4 with 2 steps a period, 4.4e-5 with 4)
     assert abs(balance) < 2e-3 * abs(plant.work_in)
     assert plant.dissipated > 0.1 * plant.work_in
 
@@ -432,3 +432,19 @@ def test_sliding_friction_is_the_law_at_the_sliding_speed(built) -> None:
         after, energy = np.zeros(5), np.zeros(2)
         _kernels._motor_kick(speed, torque, np.zeros(5), half_step, plant._drive, plant._friction, after, energy)
         np.testing.assert_allclose(after, speed, rtol=1e-10)  # the fixed-point iteration's tolerance
+
+
+def test_power_balance_under_broadband_excitation(built) -> None:
+    """A 7 Hz square wave of torque rings the ~100 Hz tendon modes: with 4 steps a period the
+    balance closes to 0.1 % of the work (measured 0.03 % with friction, 0.10 % without); at the
+    default 1 ms step to 1.5 % (measured 0.53 % and 1.45 %: the modes' damping is 14 % low there)."""
+    for params, substeps, bound in ((built, 4, 1e-3), (built.without_friction(), 4, 2e-3), (built, 1, 1e-2)):
+        plant = Plant(params, seed=1, substeps=substeps)
+        plant.reset(plant.robot.home)
+        start = plant.energy()
+        hold = params.gear_ratio * plant.robot.gravity_torque(plant.robot.home)
+        for k in range(1000):
+            square = 0.01 * np.sign(np.sin(2 * np.pi * 7 * k * 1e-3 + 0.1))
+            plant.step(hold + square * np.array([1, -1, 1, 1, -1]))
+        balance = plant.work_in - (plant.energy() - start) - plant.dissipated
+        assert abs(balance) < bound * plant.work_in, (substeps, balance / plant.work_in)

@@ -16,13 +16,19 @@ closed-loop dynamics evaluation per step; friction enters the motors' kicks as i
 stepping, exact sticking, no stiff regularisation to resolve), which is what lets the step be
 as long as the 1 ms control period (the default; the highest tendon mode, ~130 Hz, is then
 sampled at w dt = 0.8, well inside Verlet's stability limit of 2, and its frequency comes out
-(w dt)^2 / 24 = 3 % high; ``substeps=4`` makes that 0.2 %).
+(w dt)^2 / 24 = 3 % high; ``substeps=4`` makes that 0.2 %). What the 1 ms step costs: the
+~100 Hz tendon modes' damping comes out about 14 % low (zeta 0.043 for 0.050; 0.047 at 4 steps),
+and under broadband excitation (a 7 Hz square wave of torque) the energy balance closes to 1.5 %
+of the work at 1 ms, 0.4 % at 2 steps, 0.1 % at 4 (0.07 % for smooth motion at 1 ms). Below
+~50 Hz the simulation follows the continuous linearised plant to 0.2 % (tested); where the tendon
+modes themselves matter, take ``substeps=4``.
 
 Drift: after every step q is pulled back to the loops by a Newton step on the passive joints,
 using the residual the dynamics call has just computed there (``step_excursion`` keeps the
 largest: one step's own error, a few nm at 1 ms); every 10 periods the state's own loop residual
 is measured by forward kinematics (``drift`` keeps the largest; below 1e-9 m over a minute of
-motion, tested, in practice ~1e-12). The loops therefore never open by more than one step's error,
+motion, tested, in practice ~2e-10; both since the last ``reset``). The loops therefore never
+open by more than one step's error,
 and the state a controller or a log sees is closed to far below a nanometre.
 
 The DAQ: motor commands are saturated at the drives' peak torque and applied one sample late (the
