@@ -36,11 +36,11 @@ def test_tour_notebook_runs(tmp_path: Path) -> None:
     assert float(re.search(r"FK\(IK\) tip error ([0-9.]+) nm", text).group(1)) < 1.0  # IK closes to 1e-13 m
     assert float(re.search(r"IK recovers theta to ([0-9.e+-]+) rad", text).group(1)) < 1e-9
     assert "crash: None" in text
-    # the PD with gravity feed-forward follows the 1 s move: RMS errors measured 0.36-0.97 deg; 2 deg would
+    # the PD with gravity feed-forward follows the 1 s move: RMS errors measured 0.37-0.99 deg; 2 deg would
     # mean the loop or the feed-forward broke (without the feed-forward: up to 3.2 deg; the move spans up to 6.7 deg)
     rms = [float(v) for v in re.search(r"RMS tracking error \[deg\]: \[([^\]]+)\]", text).group(1).split()]
     assert len(rms) == 5 and max(rms) < 2.0, rms
-    # tip miss measured 6.34 mm (friction against a PD without integral action, and the as-built geometry);
+    # tip miss measured 6.56 mm (friction against a PD without integral action, and the as-built geometry);
     # the run is seeded, so it moves only when the plant or the controller changes. 10 mm (1.6x) leaves
     # room for retuning the friction model, which sets most of the miss, and still catches a wrong target
     # or IK (centimetres); it does not catch a lost feed-forward (5.27 mm without it): the RMS bound does

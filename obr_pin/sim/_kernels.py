@@ -80,7 +80,7 @@ def _motor_kick(
     Backward Euler in the friction: J (w1 - free) = -h f(w1), f set-valued at rest. The motor
     sticks (w1 = 0) when the impulse the other torques give, J free, is within the stiction
     impulse h F_s of that direction; otherwise it slides on with the slip level at its new speed,
-    w1 = free -+ h f(w1) / J, solved by fixed-point iteration (contraction h |f'| / J ~ 0.1 here).
+    w1 = free -+ h f(w1) / J, solved by fixed-point iteration (contraction h |f'| / J < 0.4 here).
     """
     for i in range(speed.shape[0]):
         ratio, inertia = drive[0, i], drive[3, i]
@@ -92,7 +92,7 @@ def _motor_kick(
             sign = 1.0 if free > 0.0 else -1.0
             if abs(free) > h * friction[i, 2 + side] / inertia:  # beyond stiction: it slides
                 w1 = free - sign * h * slip_level(friction, i, free) / inertia
-                for _ in range(8):
+                for _ in range(50):  # contraction h |df/dw| / J < 0.4 for these drives: converges
                     if sign * w1 <= 0.0:  # the slip level would stop it: it sticks at rest
                         w1 = 0.0
                         break

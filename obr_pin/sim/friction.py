@@ -61,11 +61,12 @@ class DriveFriction:
     @classmethod
     def seeded(cls, rng: np.random.Generator) -> DriveFriction:
         """Chosen levels with a seeded spread: each sign's Coulomb level within +-25 % of the
-        axis level (the asymmetry), stiction 1.2-1.6 x Coulomb, viscous levelling off at 30-60 rad/s
-        of motor speed (3-6 rad/s at the link)."""
+        axis level (the asymmetry), stiction 1.2-1.6 x Coulomb, viscous levelling off at 5-15 rad/s
+        of motor speed (0.4-1.4 rad/s at the link: within the ramp speeds of the thesis's friction
+        experiments, which saw friction "stationary" as the speed grew, ch. V.3)."""
         coulomb = _COULOMB[:, None] * rng.uniform(0.75, 1.25, (5, 2))
         stiction = coulomb * rng.uniform(1.2, 1.6, (5, 2))
-        saturation = rng.uniform(30.0, 60.0, 5)
+        saturation = rng.uniform(5.0, 15.0, 5)
         viscous = coulomb / saturation[:, None] * rng.uniform(0.8, 1.5, (5, 2))
         return cls(coulomb, stiction, viscous, rng.uniform(2.0, 5.0, 5), saturation)
 
