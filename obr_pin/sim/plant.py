@@ -27,7 +27,7 @@ Drift: after every step q is pulled back to the loops by a Newton step on the pa
 using the residual the dynamics call has just computed there (``step_excursion`` keeps the
 largest: one step's own error, a few nm at 1 ms); every 10 periods the state's own loop residual
 is measured by forward kinematics (``drift`` keeps the largest; below 1e-9 m over a minute of
-motion, tested, in practice ~2e-10; both since the last ``reset``). The loops therefore never
+motion, tested, in practice 1e-11 to 1e-10; both since the last ``reset``). The loops therefore never
 open by more than one step's error,
 and the state a controller or a log sees is closed to far below a nanometre.
 
