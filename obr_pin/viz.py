@@ -431,9 +431,13 @@ class Viewer:
             return
         self._closed = True
         self._vis.window.zmq_socket.close(linger=0)  # a no-op when a broken connection closed it
-        if self._server is not None and self._server.poll() is None:
-            self._server.kill()
-            self._server.wait(timeout=10)
+        if self._server is not None:
+            if self._server.poll() is None:
+                self._server.kill()
+                self._server.wait(timeout=10)
+            for pipe in (self._server.stdout, self._server.stderr):  # meshcat reads its URL from them
+                if pipe is not None:
+                    pipe.close()
 
     def __enter__(self) -> Viewer:
         return self
