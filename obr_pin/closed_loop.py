@@ -223,21 +223,6 @@ class ClosedLoopModel:
         pin.updateFramePlacements(self.model, self.data)
         return self._residual_from_kinematics(), self._jacobian_from_kinematics()
 
-    def residual_from_constraint_data(self, constraint_data: Sequence[pin.RigidConstraintData]) -> FloatArray:
-        """The residual at the q of the last ``pin.constraintDynamics`` call that filled ``constraint_data``.
-
-        The constraint data (one per constraint, in this model's order) hold the two constraint
-        frames' placements ``oMc1``, ``oMc2`` and ``c1Mc2``: the same residual as :meth:`residual`
-        without another forward-kinematics pass (the simulator's per-step drift check).
-        """
-        parts = []
-        for (is_point, _, _), cdata in zip(self._pairs, constraint_data, strict=True):
-            if is_point:
-                parts.append(cdata.oMc2.translation - cdata.oMc1.translation)
-            else:
-                parts.append(pin.log6(cdata.c1Mc2).vector)
-        return np.concatenate(parts)
-
     def _residual_from_kinematics(self) -> FloatArray:
         residual = np.empty(self.residual_size)
         oMf = self.data.oMf

@@ -40,7 +40,7 @@ def test_tour_notebook_runs(tmp_path: Path) -> None:
     # mean the loop or the feed-forward broke (without the feed-forward: up to 3.2 deg; the move spans up to 6.7 deg)
     rms = [float(v) for v in re.search(r"RMS tracking error \[deg\]: \[([^\]]+)\]", text).group(1).split()]
     assert len(rms) == 5 and max(rms) < 2.0, rms
-    # tip miss measured 6.56 mm (friction against a PD without integral action, and the as-built geometry);
+    # tip miss measured 6.55 mm (friction against a PD without integral action, and the as-built geometry);
     # the run is seeded, so it moves only when the plant or the controller changes. 10 mm (1.6x) leaves
     # room for retuning the friction model, which sets most of the miss, and still catches a wrong target
     # or IK (centimetres); it does not catch a lost feed-forward (5.27 mm without it): the RMS bound does

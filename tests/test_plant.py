@@ -44,10 +44,6 @@ def test_friction_levels_off_with_speed(built) -> None:
     assert np.all(fast > slow)
     assert np.all(faster - fast < 0.1 * (fast - slow))  # grows little beyond saturation
     assert np.all(built.friction.torque(np.full(5, -200.0)) < 0.0)
-    # slope by finite differences
-    w = np.array([0.01, -0.02, 0.5, -3.0, 60.0])
-    numeric = (built.friction.torque(w + 1e-7) - built.friction.torque(w - 1e-7)) / 2e-7
-    np.testing.assert_allclose(built.friction.slope(w), numeric, rtol=1e-5, atol=1e-9)
     # the plant's slip branch is the law without its ramp: equal to it well beyond w_reg
     fast_w = np.array([0.5, -0.8, 3.0, -20.0, 60.0])
     levels = [built.friction.axis_level(i, w) for i, w in enumerate(fast_w)]
@@ -80,7 +76,7 @@ def test_power_balance(built) -> None:
         plant.step(hold + 0.01 * np.sin(2 * np.pi * 3 * k * 1e-3) * np.array([1, -1, 1, 1, -1]))
     balance = plant.work_in - (plant.energy() - start) - plant.dissipated
     # velocity Verlet at 1 ms, friction impulses booked exactly, tendon damping by the trapezoidal
-    # rule: measured 6.7e-4 of the work done (2.1e-4 with 2 steps a period, 4.4e-5 with 4)
+    # rule: measured 4.8e-4 of the work done (1.5e-4 with 2 steps a period, 3.5e-5 with 4)
     assert abs(balance) < 2e-3 * abs(plant.work_in)
     assert plant.dissipated > 0.1 * plant.work_in
 
@@ -394,12 +390,6 @@ def test_the_plant_reads_the_loop_residual_as_the_model_defines_it(built) -> Non
         plant._dynamics(q, rng.normal(0.0, 0.1, plant.v.size))
         plant._keep_closed()
         np.testing.assert_allclose(plant._residual, plant.robot.loop.residual(q), rtol=0, atol=1e-15)
-        np.testing.assert_allclose(
-            plant._residual,
-            plant.robot.loop.residual_from_constraint_data(plant._constraint_data_list),
-            rtol=0,
-            atol=1e-15,
-        )
 
 
 def test_two_proximal_iterations_solve_the_closed_loop_dynamics(built) -> None:
@@ -436,8 +426,8 @@ def test_sliding_friction_is_the_law_at_the_sliding_speed(built) -> None:
 
 def test_power_balance_under_broadband_excitation(built) -> None:
     """A 7 Hz square wave of torque rings the ~100 Hz tendon modes: with 4 steps a period the
-    balance closes to 0.1 % of the work (measured 0.03 % with friction, 0.10 % without); at the
-    default 1 ms step to 1.5 % (measured 0.53 % and 1.45 %: the modes' damping is 14 % low there)."""
+    balance closes to 0.1 % of the work (measured 0.01 % with friction, 0.10 % without); at the
+    default 1 ms step to 1.5 % (measured 0.18 % and 1.45 %: the modes' damping is 14 % low there)."""
     for params, substeps, bound in ((built, 4, 1e-3), (built.without_friction(), 4, 2e-3), (built, 1, 1e-2)):
         plant = Plant(params, seed=1, substeps=substeps)
         plant.reset(plant.robot.home)

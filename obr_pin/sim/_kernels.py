@@ -126,7 +126,8 @@ def first_half(
 ) -> None:
     """First half kick and the drift. Links (rows of ``work_links``): v_half = v + dt/2 a, the
     displacement dt v_half, the predicted end velocity v_half + dt/2 a. Motors (rows of
-    ``work_motors``): new angles phi + dt w_half, w_half, the predicted end speed 2 w_half - w."""
+    ``work_motors``): new angles phi + dt w_half, w_half, the predicted end speed 2 w_half - w
+    (0 for a motor stuck at rest)."""
     h = 0.5 * dt
     for j in range(v.shape[0]):
         half = v[j] + h * link[j]
@@ -136,7 +137,9 @@ def first_half(
     _motor_kick(motor_speed, torque, tendon, h, drive, friction, work_motors[1], energy)
     for i in range(motor_angle.shape[0]):
         work_motors[0, i] = motor_angle[i] + dt * work_motors[1, i]
-        work_motors[2, i] = 2.0 * work_motors[1, i] - motor_speed[i]
+        # a motor the kick stopped stays stopped (extrapolating would reverse it for its damper)
+        w_half = work_motors[1, i]
+        work_motors[2, i] = 0.0 if w_half == 0.0 else 2.0 * w_half - motor_speed[i]
 
 
 @_jit

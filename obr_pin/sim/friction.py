@@ -83,22 +83,6 @@ class DriveFriction:
             speed / self.saturation_speed
         )
 
-    def slope(self, speed: FloatArray) -> FloatArray:
-        """d torque / d speed (5,) [N m s/rad]: for the linearly implicit integration of the stiff zone."""
-        negative = speed < 0.0
-        index = negative.astype(int)
-        rows = np.arange(5)
-        coulomb, stiction, viscous = self.coulomb[rows, index], self.stiction[rows, index], self.viscous[rows, index]
-        bump = np.exp(-((speed / self.stribeck_speed) ** 2))
-        static = coulomb + (stiction - coulomb) * bump
-        static_slope = (stiction - coulomb) * bump * (-2.0 * speed / self.stribeck_speed**2)
-        ramp = np.tanh(speed / self.regularisation_speed)
-        return (
-            (1.0 - ramp**2) / self.regularisation_speed * static
-            + ramp * static_slope
-            + viscous * (1.0 - np.tanh(speed / self.saturation_speed) ** 2)
-        )
-
     def axis_level(self, axis: int, w: float) -> float:
         """Magnitude [N m] of the friction of axis ``axis`` (0-4) opposing motion in the sign of
         ``w`` [rad/s, motor side], without the regularising ramp: the set-valued law's slip branch,

@@ -19,9 +19,9 @@ sampled at w dt = 0.8, well inside Verlet's stability limit of 2, and its freque
 (w dt)^2 / 24 = 3 % high; ``substeps=4`` makes that 0.2 %). What the 1 ms step costs: the
 ~100 Hz tendon modes' damping comes out about 14 % low (zeta 0.043 for 0.050; 0.047 at 4 steps),
 and under broadband excitation (a 7 Hz square wave of torque) the energy balance closes to 1.5 %
-of the work at 1 ms, 0.4 % at 2 steps, 0.1 % at 4 (0.07 % for smooth motion at 1 ms). Below
-~50 Hz the simulation follows the continuous linearised plant to 0.2 % (tested); where the tendon
-modes themselves matter, take ``substeps=4``.
+of the work at 1 ms without friction (0.2 % with it), 0.4 % at 2 steps, 0.1 % at 4 (0.05 % for
+smooth motion at 1 ms). Below ~50 Hz the simulation follows the continuous linearised plant to
+0.2 % (tested); where the tendon modes themselves matter, take ``substeps=4``.
 
 Drift: after every step q is pulled back to the loops by a Newton step on the passive joints,
 using the residual the dynamics call has just computed there (``step_excursion`` keeps the
@@ -160,16 +160,15 @@ class Plant:
             model.upperPositionLimit[self._passive_index],
         )
         self._theta_limits = (self.robot.theta_lower, self.robot.theta_upper)  # read once: the step is hot
-        # the limit check reads q once: axes then passive joints (all revolute/prismatic: q index = v index)
-        # (q indices, lower, upper) of the stops
+        # (q indices, lower, upper) of the stops, axes then passive joints (all revolute/prismatic:
+        # q index = v index), checked in one compiled pass
         self._checked = (
             np.concatenate([self._axes, self._passive_index]).astype(np.int64),
             np.concatenate([self._theta_limits[0], self._passive_limits[0]]),
             np.concatenate([self._theta_limits[1], self._passive_limits[1]]),
         )
-        self._passive_v = self.robot.loop.passive
         self._axes = self._axes.astype(np.int64)
-        self._passive_v = self._passive_v.astype(np.int64)
+        self._passive_v = self.robot.loop.passive.astype(np.int64)
         self._peak = np.ascontiguousarray(self.params.peak_torque, dtype=float)
         self._friction = self.params.friction.packed
         # work rows of a step: links (v_half, displacement, v_predicted), motors (angle, w_half,
@@ -222,12 +221,12 @@ class Plant:
     @property
     def theta(self) -> FloatArray:
         """True link angles [rad]."""
-        return self._q[self._axes].copy()
+        return self._q[self._axes]  # fancy indexing copies
 
     @property
     def dtheta(self) -> FloatArray:
         """True link speeds [rad/s]."""
-        return self._v[self._axes].copy()
+        return self._v[self._axes]
 
     @property
     def motor_angle(self) -> FloatArray:
@@ -409,7 +408,7 @@ class Plant:
         """
         loop = self.robot.loop
         front, back, needle = self._constraint_data_list
-        residual = self._residual  # = loop.residual_from_constraint_data(...), without numpy's overhead (tested)
+        residual = self._residual  # = loop.residual(q) without another kinematics pass (tested)
         _kernels.loop_residual(
             front.oMc1.rotation, front.contact_placement_error.linear, back.oMc1.rotation,
             back.contact_placement_error.linear, needle.contact_placement_error.vector, residual,
