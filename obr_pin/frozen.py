@@ -1,12 +1,15 @@
-"""A read-only mapping that pickles (``types.MappingProxyType`` does not), for frozen records
-that must travel to parallel workers."""
+"""Read-only values for frozen records: a mapping that pickles (``types.MappingProxyType`` does not),
+for records that must travel to parallel workers, and read-only float arrays (:func:`frozen`)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from typing import Any, TypeVar
 
-__all__ = ["FrozenDict"]
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["FrozenDict", "frozen"]
 
 K = TypeVar("K")
 V = TypeVar("V")
@@ -40,3 +43,10 @@ class FrozenDict(Mapping[K, V]):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (FrozenDict, (self._items,))
+
+
+def frozen(array: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """A float64 copy of ``array`` that refuses writes (for the fields of a frozen dataclass)."""
+    out = np.array(array, dtype=float)
+    out.setflags(write=False)
+    return out

@@ -17,8 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from obr_pin.errors import FitError
-from obr_pin.frozen import FrozenDict
-from obr_pin.identification._arrays import frozen
+from obr_pin.frozen import FrozenDict, frozen
 from obr_pin.identification.gear_ratio_estimate import GearRatioEstimate, PressSegment
 from obr_pin.identification.gear_ratio_loop import NeedleLoopModel
 from obr_pin.identification.gear_ratio_model import (
@@ -245,12 +244,19 @@ class Bundle(NeedleLoopModel):
         chi2 = data_cost / dof
         if chi2 > 1.0:
             covariance = covariance * chi2
-        sigma_ratio = np.sqrt(np.diag(covariance)[5:10])
-        weak = np.flatnonzero(sigma_ratio > 0.01 * x[5:10])
+        variances = np.diag(covariance)
+        with np.errstate(invalid="ignore"):  # a negative variance: the inverse of a numerically singular matrix
+            sigma_ratio = np.sqrt(variances[5:10])
+        weak = np.flatnonzero(~(sigma_ratio <= 0.01 * x[5:10]))  # NaN (not identified at all) counts as weak
         if weak.size:
             raise FitError(
                 f"axes {(weak + 1).tolist()} did not move enough: their gear ratios are known to only "
                 f"{(100 * sigma_ratio[weak] / x[5:10][weak]).round(2).tolist()} %"
+            )
+        if not np.all(np.isfinite(variances) & (variances > 0.0)):
+            raise FitError(
+                f"the gear-ratio fit's normal matrix is numerically singular: parameters "
+                f"{np.flatnonzero(~(variances > 0.0)).tolist()} are not identified"
             )
         refined = {}
         for stage, col in POSE.items():

@@ -40,7 +40,7 @@ import numpy.typing as npt
 
 from obr_pin.errors import DataError, InputError, ObrPinError
 from obr_pin.experiment import EncoderConversion, Experiment, Recording, ReferenceTable
-from obr_pin.identification._arrays import frozen
+from obr_pin.frozen import frozen
 from obr_pin.identification.gear_ratio import FRICTION_PRIOR, HOLDING_SPREAD, GearRatioEstimate
 from obr_pin.identification.motion import minimum_jerk, path_margin, pose_margin
 from obr_pin.identification.push import StopPush, contact_time

@@ -43,7 +43,7 @@ from threadpoolctl import threadpool_limits
 
 from obr_pin.errors import DataError, FitError, InputError
 from obr_pin.experiment import Recording
-from obr_pin.identification._arrays import frozen
+from obr_pin.frozen import frozen
 from obr_pin.identification.gear_ratio import GearRatioEstimate, link_angles
 from obr_pin.identification.kinematics import NeedleKinematics
 from obr_pin.robot import Robot, load

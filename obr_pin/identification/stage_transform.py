@@ -39,7 +39,7 @@ from obr_pin.experiment import (
     MarkerStream,
     Recording,
 )
-from obr_pin.identification._arrays import frozen
+from obr_pin.frozen import frozen
 from obr_pin.parameters import stage_transform_to_arguments
 
 __all__ = [

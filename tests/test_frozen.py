@@ -1,13 +1,13 @@
-"""The read-only arrays of the identification's result records: one helper, used by every estimator."""
+"""Read-only values of the frozen records (obr_pin.frozen): FrozenDict and frozen arrays."""
 
 from __future__ import annotations
 
-import importlib
+import pickle
 
 import numpy as np
 import pytest
 
-from obr_pin.identification._arrays import frozen
+from obr_pin.frozen import FrozenDict, frozen
 
 
 def test_frozen_is_a_read_only_float_copy() -> None:
@@ -24,8 +24,9 @@ def test_frozen_is_a_read_only_float_copy() -> None:
     assert writable.flags.writeable
 
 
-@pytest.mark.parametrize("name", ["homing", "needle_offset", "stage_transform", "gear_ratio_bundle"])
-def test_the_estimators_share_the_one_helper(name: str) -> None:
-    module = importlib.import_module(f"obr_pin.identification.{name}")
-    assert module.frozen is frozen
-    assert not hasattr(module, "_frozen")
+def test_frozen_dict_reads_like_a_dict_refuses_writes_and_pickles() -> None:
+    items = FrozenDict({"a": 1, "b": [2]})
+    assert dict(items) == {"a": 1, "b": [2]} and items == FrozenDict({"b": [2], "a": 1})
+    with pytest.raises(TypeError):
+        items["c"] = 3  # type: ignore[index]
+    assert pickle.loads(pickle.dumps(items)) == items
