@@ -14,14 +14,21 @@ they are, not by the capture length:
 * a link angle from markers on that link is off by ``0.22 mm / sqrt(sum rho^2)``: 1.2 mrad
   (0.07 deg) for the default two markers at 60 and 170 mm, 0.25 mm at the front gimbal.
 
-:data:`CALIBRATION_LAYOUT` answers both. Each base carries a calibration frame of 16 markers on a
-600 x 600 x 240 mm cage (0.15 mrad about every axis: the tip's share 0.07 mm); each rhombus link,
-driven and passive, carries three markers, so that the links 3 and 4 of a rhombus, which translate
-on 200 mm circles as the opposite axis turns, give the driven angles without the markers'
-placement (the fit in :mod:`obr_pin.identification.gear_ratio` uses that); the back plate four,
-the syringe four, the needle hub three and the needle tip one (a calibration cap), for the needle
-mounting offset (:mod:`obr_pin.identification.needle_offset`). Offsets are in each body's frame
-[m]. The estimators take any layout the recordings carry; this one is what the aims are met with.
+:data:`CALIBRATION_LAYOUT` answers both, and is sized for the needle tip rather than for each
+estimate alone: every marker's 0.22 mm enters the tip through several estimates at once (the stage
+transform, the axis-3 zero, the link angles, the needle offset), so a layout that meets each
+estimate's own aim can still leave the tip at 0.2-0.3 mm. Each base carries a calibration lattice
+of 64 markers (4 x 4 x 4 on a 600 x 600 x 240 mm frame of rods: 0.03 mm per coordinate and
+0.09-0.11 mrad about each axis per base); each rhombus link, driven and passive, carries six
+markers spread along it on alternating faces (0.7 mrad each from placement alone), so that the links
+3 and 4 of a rhombus, which translate on 200 mm circles as the opposite axis turns, give the driven
+angles without the markers' placement (the fit in :mod:`obr_pin.identification.gear_ratio` uses
+that); the back plate a calibration plate of twelve out to 150 mm (0.45 mrad about axis 3, whose
+zero no motion reveals), the syringe eight, the needle hub four and the needle tip one (a calibration
+cap), for the needle mounting offset (:mod:`obr_pin.identification.needle_offset`). Offsets are in
+each body's frame [m]. The estimators take any layout the recordings carry; this one is what the
+aims are met with (``tests/identification/test_chain.py`` grades it on several seeds, and
+``examples/calibration_monte_carlo.py`` over many).
 """
 
 from __future__ import annotations
@@ -34,9 +41,12 @@ __all__ = ["CALIBRATION_LAYOUT", "base_fixture"]
 
 
 def base_fixture(frame: str, *, depth: tuple[float, float]) -> tuple[MarkerSpec, ...]:
-    """16 markers on a calibration cage bolted to a base: 4 across (x = +-0.1, +-0.3 m), 2 high
-    (y = -0.4, +0.2 m: around the hanging rhombus) and 2 deep (z = ``depth`` [m], in the base's frame)."""
-    points = itertools.product((-0.3, -0.1, 0.1, 0.3), (-0.4, 0.2), depth)
+    """64 markers on a calibration lattice bolted to a base: 4 across (x = +-0.1, +-0.3 m), 4 high
+    (y = -0.4 .. +0.2 m: around the hanging rhombus) and 4 deep (z from ``depth[0]`` to ``depth[1]``
+    [m], in the base's frame)."""
+    near, far = depth
+    deep = tuple(near + (far - near) * k / 3.0 for k in range(4))
+    points = itertools.product((-0.3, -0.1, 0.1, 0.3), (-0.4, -0.2, 0.0, 0.2), deep)
     return tuple(MarkerSpec(f"{frame}_cage_{k + 1}", frame, (x, y, z)) for k, (x, y, z) in enumerate(points))
 
 
@@ -44,13 +54,29 @@ def _on(frame: str, points: tuple[tuple[float, float, float], ...]) -> tuple[Mar
     return tuple(MarkerSpec(f"{frame}_cal_{k + 1}", frame, p) for k, p in enumerate(points))
 
 
-#: Driven links (pivot at the origin, 200 mm along x): 70, 130, 190 mm out, 12 mm off either face.
-_DRIVEN = ((0.07, 0.0, 0.012), (0.13, 0.0, -0.012), (0.19, 0.0, 0.012))
-#: Passive links (from the driven link's tip, 200 mm along x to the distal vertex).
-_PASSIVE = ((0.05, 0.0, 0.012), (0.10, 0.0, -0.012), (0.15, 0.0, 0.012))
+def _along(start: float, stop: float) -> tuple[tuple[float, float, float], ...]:
+    """Six points along a link's x axis from ``start`` to ``stop`` [m], 12 mm off alternate faces."""
+    return tuple((start + (stop - start) * k / 5.0, 0.0, 0.012 if k % 2 == 0 else -0.012) for k in range(6))
 
-#: The planned calibration layout (see the module docstring): the back cage behind the back stage
-#: (z = -0.06, -0.30 m in {B}), the front cage in front of the front stage (z = +0.06, +0.30 m in {F}).
+
+#: Driven links (pivot at the origin, 200 mm along x): 40 to 190 mm out.
+_DRIVEN = _along(0.04, 0.19)
+#: Passive links (from the driven link's tip, 200 mm along x to the distal vertex): 30 to 170 mm.
+_PASSIVE = _along(0.03, 0.17)
+#: The back plate's calibration plate (axis 3 turns it about its z axis): two squares and a cross.
+_PLATE = tuple((sx * r, sy * r, -0.012) for r in (0.06, 0.12) for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)) + (
+    (0.15, 0.0, -0.012),
+    (-0.15, 0.0, -0.012),
+    (0.0, 0.15, -0.012),
+    (0.0, -0.15, -0.012),
+)
+#: The syringe: four about its axis at each of two heights.
+_SYRINGE = tuple((x, y, z) for z in (0.02, 0.10) for x, y in ((0.03, 0.0), (-0.03, 0.0), (0.0, 0.03), (0.0, -0.03)))
+#: The needle hub's four, then the calibration cap on the tip.
+_NEEDLE = ((0.025, 0.0, 0.0), (-0.025, 0.0, 0.0), (0.0, 0.025, 0.0), (0.0, -0.025, 0.0), (0.0, 0.0, 0.2))
+
+#: The planned calibration layout (see the module docstring): the back lattice behind the back stage
+#: (z = -0.06 .. -0.30 m in {B}), the front lattice in front of the front stage (z = +0.06 .. +0.30 m in {F}).
 CALIBRATION_LAYOUT: tuple[MarkerSpec, ...] = (
     *base_fixture("back_base", depth=(-0.06, -0.30)),
     *base_fixture("front_base", depth=(0.06, 0.30)),
@@ -58,11 +84,11 @@ CALIBRATION_LAYOUT: tuple[MarkerSpec, ...] = (
     *_on("front_link2", _DRIVEN),
     *_on("front_link3", _PASSIVE),
     *_on("front_link4", _PASSIVE),
-    *_on("back_plate", ((0.06, 0.06, -0.012), (-0.06, 0.06, -0.012), (0.06, -0.06, -0.012), (-0.06, -0.06, -0.012))),
+    *_on("back_plate", _PLATE),
     *_on("back_link1", _DRIVEN),
     *_on("back_link2", _DRIVEN),
     *_on("back_link3", _PASSIVE),
     *_on("back_link4", _PASSIVE),
-    *_on("syringe", ((0.03, 0.0, 0.02), (0.03, 0.0, 0.10), (-0.03, 0.0, 0.02), (0.0, 0.03, 0.10))),
-    *_on("needle", ((0.025, 0.0, 0.0), (-0.025, 0.0, 0.0), (0.0, 0.025, 0.0), (0.0, 0.0, 0.2))),
+    *_on("syringe", _SYRINGE),
+    *_on("needle", _NEEDLE),
 )

@@ -100,13 +100,15 @@ def exact(calibration_design, truth):
 def test_exact_markers_recover_the_truth(exact, truth) -> None:
     """Practically noise-free markers (10 um): what is left is the counts' quantisation (half a
     count, 0.14 mrad at the link, 16 um RMS at a marker 0.2 m out, more than the markers' noise),
-    so the fit's chi-square is about 1.7 and every estimate is within 4 sigma of the truth, its
-    sigma scaled by that chi-square; ratios to 3e-4 relative, offsets to 0.01 deg, the lag to 0.1 ms."""
+    so the fit's chi-square is about 1.7; ratios to 3e-4 relative, offsets to one count at the link
+    (0.015 deg: along a slow sweep the rounding is correlated from frame to frame, so the fit cannot
+    average it below a fraction of a count), the lag to 0.1 ms. (Not a 4-sigma check here: the quantisation error is a function of the pose, the same
+    for every marker of a frame, so the fit's sigma, which takes residuals as independent, shrinks
+    with the marker count while this error does not; the noisy fits below check the sigmas.)"""
     assert 1.0 < exact.chi2 < 3.0
-    assert np.all(np.abs(exact.gear_ratio - truth["ratio"]) < 4 * exact.sigma_gear_ratio)
-    assert np.all(np.abs(exact.theta_at_zero - truth["offset"]) < 4 * exact.sigma_theta_at_zero)
     np.testing.assert_allclose(exact.gear_ratio, truth["ratio"], rtol=3e-4)
-    np.testing.assert_allclose(exact.theta_at_zero, truth["offset"], atol=math.radians(0.01))
+    one_count = 2 * math.pi / CPR * truth["ratio"]  # [rad] at the link
+    assert np.all(np.abs(exact.theta_at_zero - truth["offset"]) < one_count)
     assert abs(exact.clock_offset - truth["lag"]) < 1e-4
     np.testing.assert_allclose(exact.tendon_stiffness[3:], truth["stiffness"][3:], rtol=0.05)  # loaded axes
 
