@@ -16,7 +16,7 @@ import pytest
 
 from obr_pin.errors import CampaignError, InputError, TaskError
 from obr_pin.experiment import Experiment, HeldReference, Recording
-from obr_pin.experiment.campaign import RecordingSet, Task, recording_path, run_campaign, run_tasks
+from obr_pin.experiment.campaign import RecordingSet, Task, recording_path, run_campaign, run_tasks, saved_results
 from obr_pin.frozen import FrozenDict
 from obr_pin.identification.frf_protocol import SineDwellController
 from obr_pin.sim import Plant, nominal
@@ -197,6 +197,20 @@ def test_a_failing_task_is_a_typed_error(tmp_path):
     with pytest.raises(CampaignError) as caught:
         run_tasks(tasks, scheduler="serial", progress=False)
     assert caught.value.errors[0].name == "negative" and caught.value.errors[0].error_type == "ValueError"
+
+
+def test_saved_results_are_what_survived_a_failed_campaign(tmp_path):
+    import math
+
+    tasks = [Task("fine", math.sqrt, (4.0,)), Task("negative", math.sqrt, (-1.0,)), Task("later", math.sqrt, (9.0,))]
+    with pytest.raises(CampaignError):
+        run_tasks(tasks, out_dir=tmp_path, scheduler="serial", progress=False)
+    assert saved_results(tasks, out_dir=tmp_path) == [2.0, None, 3.0]
+    (tmp_path / "later.json").write_text("{damaged")
+    assert saved_results(tasks, out_dir=tmp_path) == [2.0, None, None]
+    assert saved_results(tasks, out_dir=tmp_path / "nowhere") == [None, None, None]
+    with pytest.raises(InputError, match="Task"):
+        saved_results(["fine"], out_dir=tmp_path)  # type: ignore[list-item]
 
 
 def _thread_settings() -> dict[str, object]:

@@ -156,3 +156,27 @@ def test_monte_carlo_quick(tmp_path) -> None:
     assert len(stamps) == 2
     run("examples/monte_carlo.py", *args)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # resumed: nothing rewritten
+
+
+@pytest.mark.slow
+def test_calibration_monte_carlo_one_seed(tmp_path) -> None:
+    """One seed as a dask task (its quick calibration, graded after), the table, the plot and the
+    summary; a second call resumes from the saved result without running anything."""
+    args = ("--seeds", "1", "--first-seed", "3", "--out", str(tmp_path), "--workers", "1")
+    output = run("examples/calibration_monte_carlo.py", *args)
+    assert "calibrated_tip_rms_mm" in output and "1/1" in output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["seeds"] == [3] and summary["failed"] == 0
+    assert summary["calibrated_tip_rms_mm"]["max"] <= summary["calibrated_tip_rms_mm"]["aim"]
+    assert (tmp_path / "calibrated_tip_rms.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    stamp = (tmp_path / "results" / "seed0003.json").stat().st_mtime_ns
+    run("examples/calibration_monte_carlo.py", *args)
+    assert (tmp_path / "results" / "seed0003.json").stat().st_mtime_ns == stamp  # resumed
+
+
+def test_calibration_monte_carlo_refuses_bad_counts(tmp_path) -> None:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "examples/calibration_monte_carlo.py"), "--seeds", "0", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert result.returncode == 1 and "--seeds must be >= 1" in result.stderr

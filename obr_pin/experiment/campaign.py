@@ -34,7 +34,7 @@ from obr_pin.experiment.protocol import Experiment, Rig
 from obr_pin.experiment.recording import Recording
 from obr_pin.io import write_text_atomic
 
-__all__ = ["RecordingSet", "Task", "recording_path", "run_campaign", "run_tasks"]
+__all__ = ["RecordingSet", "Task", "recording_path", "run_campaign", "run_tasks", "saved_results"]
 
 _LOG = logging.getLogger(__name__)
 #: Environment of the worker processes: one thread for every numerical library (the work is
@@ -196,6 +196,27 @@ def run_tasks(
         jobs.append(_Job(task.name, _call, arguments, path, _stored_result(task.name)))
     results = _run(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="task")
     return [results[job.name] for job in jobs]
+
+
+def saved_results(tasks: Sequence[Task], *, out_dir: str | os.PathLike[str]) -> list[Any]:
+    """The results :func:`run_tasks` saved under ``out_dir`` for ``tasks``, in their order, None
+    where a task has no intact result file (not run, failed, or corrupt): what is left to report
+    after a :class:`~obr_pin.errors.CampaignError`.
+
+    Raises:
+        InputError: a task that is not a :class:`Task`.
+    """
+    directory = Path(out_dir)
+    out: list[Any] = []
+    for task in tasks:
+        if not isinstance(task, Task):
+            raise InputError(f"tasks must be Task objects, not {type(task).__name__}")
+        path = directory / f"{task.name}.json"
+        try:
+            out.append(_stored_result(task.name)(path) if path.exists() else None)
+        except DataError:
+            out.append(None)
+    return out
 
 
 # ---------------------------------------------------------------------- the tasks (run in workers)

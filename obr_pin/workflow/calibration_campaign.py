@@ -1,0 +1,111 @@
+"""The calibration over many drawn robots (issue 10's "for any seed"): one task per seed, graded after.
+
+:func:`calibrate_seed` is one task: the calibration chain (:func:`obr_pin.identification.chain.calibrate`)
+on ``Plant(as_built(seed=seed), seed=seed, layout=CALIBRATION_LAYOUT)`` (the plant's noise drawn
+from the same seed, as :func:`obr_pin.workflow.insertion.run_seed` and ``examples/identify.py`` do, so
+the three calibrate a seed alike) with ``nominal()`` as its only knowledge,
+then, once it has returned, :func:`obr_pin.grading.calibration.grade` against the seed's truth. The
+chain saves its recordings under ``out_dir`` as they finish, so a re-run refits without running the
+plant again. :func:`summary` tabulates the graded figures against issue 10's aims (:data:`AIMS`);
+:func:`plot` draws the needle-tip residual's distribution. ``examples/calibration_monte_carlo.py``
+runs the tasks on a dask cluster.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from obr_pin.errors import InputError
+from obr_pin.grading.calibration import grade
+from obr_pin.identification import CALIBRATION_LAYOUT
+from obr_pin.identification.chain import calibrate
+from obr_pin.sim import Plant, as_built, nominal
+
+__all__ = ["AIMS", "GRADED_POSES", "calibrate_seed", "plot", "summary"]
+
+#: Issue 10's aims for the quick protocol, per graded figure (upper bounds, in the figure's unit).
+AIMS: Mapping[str, float] = {
+    "stage_transform_err_mm": 0.5,
+    "stage_transform_err_deg": 0.05,
+    "gear_ratio_rel_err_max": 0.003,
+    "limits_err_deg_max": 0.1,
+    "encoder_offset_err_deg_max": 0.1,
+    "calibrated_tip_rms_mm": 0.2,
+}
+#: Rest poses across the workspace the tip residual is graded on (as ``examples/identify.py``).
+GRADED_POSES = 40
+
+
+def calibrate_seed(seed: int, *, out_dir: str | os.PathLike[str], quick: bool = True) -> dict[str, Any]:
+    """Calibrate ``as_built(seed=seed)`` (module docstring) and grade it: the grader's figures
+    (:func:`obr_pin.grading.calibration.grade`) with ``seed``, ``protocol`` and the chain's wall
+    time ``wall_seconds`` [s]. JSON-ready.
+
+    Raises:
+        InputError: a bad seed.
+        ObrPinError: the chain failed (a crash, a fit that did not converge).
+    """
+    params = as_built(seed=seed)
+    calibration, report = calibrate(
+        Plant(params, seed=seed, layout=CALIBRATION_LAYOUT), nominal=nominal(), quick=quick, out_dir=Path(out_dir)
+    )
+    graded = grade(calibration, params, poses=GRADED_POSES)  # only after the chain has returned
+    return {"seed": int(seed), "protocol": calibration.protocol, "wall_seconds": report.get("wall_seconds"), **graded}
+
+
+def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[str, dict[str, Any]]:
+    """A table (text) and its numbers: per graded figure of :data:`AIMS`, the median, 95th percentile
+    and max over the seeds, the aim and how many seeds met it; ``failed`` counts tasks that raised."""
+    if not results and not failed:
+        raise InputError("no results to summarise")
+    header = f"{'figure':30}{'seeds':>6}{'median':>10}{'p95':>10}{'max':>10}{'aim':>8}{'met':>9}"
+    rows, numbers = [header, "-" * len(header)], {}
+    for name, aim in AIMS.items():
+        values = np.array([r[name] for r in results if name in r], dtype=float)
+        values = values[np.isfinite(values)]
+        met = int(np.sum(values <= aim))
+        if values.size:
+            median, p95, peak = float(np.median(values)), float(np.percentile(values, 95)), float(np.max(values))
+        else:
+            median = p95 = peak = math.nan
+        worst = [int(r["seed"]) for r in sorted(results, key=lambda r: -float(r.get(name, -math.inf)))[:3]]
+        numbers[name] = {"seeds": int(values.size), "median": median, "p95": p95, "max": peak, "aim": aim,
+                         "met": met, "worst_seeds": worst}  # fmt: skip
+        rows.append(
+            f"{name:30}{values.size:6d}{median:10.4f}{p95:10.4f}{peak:10.4f}{aim:8.3g}{met:5d}/{values.size:<3d}"
+        )
+    rows.append(f"tasks that failed: {failed}")
+    numbers["failed"] = int(failed)
+    numbers["seeds"] = sorted(int(r["seed"]) for r in results)
+    numbers["calibrated_tip_rms_mm_values"] = [float(r["calibrated_tip_rms_mm"]) for r in results]
+    return "\n".join(rows), numbers
+
+
+def plot(results: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> None:
+    """Histogram and CDF of ``calibrated_tip_rms_mm`` [mm] with its aim, saved to ``path`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    values = np.sort([float(r["calibrated_tip_rms_mm"]) for r in results])
+    aim = AIMS["calibrated_tip_rms_mm"]
+    figure, (histogram, cdf) = plt.subplots(1, 2, figsize=(10, 3.8))
+    histogram.hist(values, bins=20, color="tab:blue", alpha=0.7)
+    histogram.set_ylabel("seeds")
+    cdf.step(values, np.arange(1, values.size + 1) / values.size, where="post")
+    cdf.set_ylabel("share of seeds")
+    for axis in (histogram, cdf):
+        axis.axvline(aim, color="k", ls="--", lw=0.8, label=f"aim {aim} mm")
+        axis.set_xlabel("calibrated needle-tip residual, RMS over poses [mm]")
+    cdf.legend(fontsize=8)
+    figure.suptitle(f"quick calibration over {values.size} drawn robots")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
