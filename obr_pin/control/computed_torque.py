@@ -14,6 +14,13 @@ bound Kp and Kd
 (:mod:`obr_pin.control.stability`). Gains are link-side SI: Kp [N m/rad], Kd [N m s/rad]; the
 thesis's Table 6 read as mN m per link degree (``gains.thesis_gains("computed_torque")``) is Kp
 11.5-17.2 N m/rad with Kd 0.23 N m s/rad, whose Kd is beyond the front axes' delay limit.
+
+With ``stretch=True`` (beyond eq. 48 as printed) the reference the motors track is the reading
+the calibrated tendons give when the links rest on theta_ref, theta_ref + G(theta_ref) / k (the
+belief's :meth:`~obr_pin.control.belief.Belief.motor_reading`, k its identified static stiffness):
+eq. 48's theta is the LINK angle, which motor encoders read only up to the tendon stretch (about
+1 mm at the needle tip under gravity on this robot). It costs one gravity evaluation at the
+reference per period and leaves the loop's linearisation (and so its margins) unchanged.
 """
 
 from __future__ import annotations
@@ -51,6 +58,8 @@ class ComputedTorque(BeliefController):
         friction: feed the belief's friction law forward (if it has one).
         torque_limit: clip against the amplifiers' ``"continuous"`` or ``"peak"`` torque.
         check_stability: refuse gains unstable on the believed model at home.
+        stretch: track the motor reading of the links at the reference (module docstring);
+            needs a belief with a tendon stiffness.
 
     Raises:
         InputError: malformed gains or options.
@@ -71,8 +80,14 @@ class ComputedTorque(BeliefController):
         friction: bool = True,
         torque_limit: Literal["continuous", "peak"] = "continuous",
         check_stability: bool = True,
+        stretch: bool = False,
     ) -> None:
         super().__init__(belief, period=check_period(period), torque_limit=torque_limit)
+        if not isinstance(stretch, bool):
+            raise InputError(f"stretch must be True or False, not {stretch!r}")
+        if stretch and belief.tendon_stiffness is None:
+            raise InputError("stretch=True needs a belief with a tendon stiffness (Belief.from_identification)")
+        self.stretch = stretch
         self.kp = gain_vector(kp, "kp", "N m/rad")
         self.kd = gain_vector(kd, "kd", "N m s/rad")
         self.filter = RateFilter(self.period, rate_cutoff)
@@ -92,6 +107,7 @@ class ComputedTorque(BeliefController):
         super().reset()
         self.filter.reset()
         self._feed_forward = np.zeros(5)
+        self._stretch = np.zeros(5)
 
     def feed_forward(self, theta: FloatArray, dtheta: FloatArray, ddtheta: FloatArray) -> FloatArray:
         """M(theta) ddtheta + C(theta, dtheta) dtheta + G(theta) (5,) [N m, link side] from the
@@ -105,6 +121,19 @@ class ComputedTorque(BeliefController):
         gravity = terms.G if self.belief.gravity is None else self.belief.gravity_torque(theta)
         self._feed_forward = terms.M @ ddtheta + terms.h - terms.G + gravity
         return self._feed_forward
+
+    def motor_target(self, theta_ref: FloatArray) -> FloatArray:
+        """The angle [rad, as the motors read it] the PD drives the reading to: ``theta_ref``, or with
+        ``stretch`` the reading at rest on it, theta_ref + G(theta_ref) / k (where the model cannot
+        close the reference, the last stretch is held)."""
+        if not self.stretch:
+            return theta_ref
+        assert self.belief.tendon_stiffness is not None  # checked in __init__
+        try:
+            self._stretch = self.belief.gravity_torque(theta_ref) / self.belief.tendon_stiffness
+        except ObrPinError:
+            pass
+        return theta_ref + self._stretch
 
     def friction_feed_forward(self, dtheta_ref: FloatArray) -> FloatArray:
         """F(dtheta_ref / r) (5,) [N m, motor side], zero without a friction law."""
@@ -123,7 +152,8 @@ class ComputedTorque(BeliefController):
             tau = self.feed_forward(theta, rate, ddtheta_ref)
         else:
             tau = self.feed_forward(ref.theta, dtheta_ref, ddtheta_ref)
-        tau = tau + self.kp * (ref.theta - theta) + self.kd * (dtheta_ref - rate)
+        target = self.motor_target(ref.theta)
+        tau = tau + self.kp * (target - theta) + self.kd * (dtheta_ref - rate)
         return self._limited(self.gear_ratio * tau + self.friction_feed_forward(dtheta_ref))
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

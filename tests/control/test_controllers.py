@@ -79,6 +79,26 @@ def test_computed_torque_law_against_the_inverse_dynamics(belief) -> None:
     )
 
 
+def test_computed_torque_with_stretch_tracks_the_links_motor_reading(belief) -> None:
+    """stretch=True: the PD's target is theta_ref + G(theta_ref) / k (Belief.motor_reading), all else
+    as without; a belief without a tendon stiffness refuses the option."""
+    kp, kd = np.array([3.0, 3, 5, 6, 6]), np.array([0.05, 0.05, 0.2, 0.1, 0.1])
+    home = belief.robot.home
+    reference = Reference(home + 1e-3, np.zeros(5), np.zeros(5))
+    plain = ComputedTorque(belief, kp=kp, kd=kd, rate_cutoff=None, check_stability=False)
+    stretched = ComputedTorque(belief, kp=kp, kd=kd, rate_cutoff=None, check_stability=False, stretch=True)
+    target = belief.motor_reading(reference.theta)
+    assert np.all(np.abs(target - reference.theta) > 1e-6)  # gravity stretches every tendon at home
+    np.testing.assert_allclose(stretched.motor_target(reference.theta), target, rtol=0, atol=1e-15)
+    difference = stretched.update(0.0, m(home), reference) - plain.update(0.0, m(home), reference)
+    np.testing.assert_allclose(difference, belief.gear_ratio * kp * (target - reference.theta), rtol=1e-9, atol=1e-15)
+    rigid = Belief(belief.robot, belief.conversion)
+    with pytest.raises(InputError, match="tendon stiffness"):
+        ComputedTorque(rigid, stretch=True, check_stability=False)
+    with pytest.raises(InputError, match="stretch"):
+        ComputedTorque(belief, stretch=1, check_stability=False)  # type: ignore[arg-type]
+
+
 def test_stretch_compensated_law(belief) -> None:
     """The motors are aimed at theta_ref + tau_t / k, tau_t the links' inverse dynamics on the
     reference (no rotor); the feed-forward adds the rotor's share J_a ddtheta_ref."""
