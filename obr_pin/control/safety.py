@@ -33,21 +33,22 @@ robot then lags its retraction reference by more than ``abort_error`` it holds w
 :func:`~obr_pin.control.insertion.run_insertion` turns it into a
 :class:`~obr_pin.errors.SafetyStopError` for its caller.
 
-This module is the supervisor, :class:`SafetySupervisor`, and re-exports the record of a stop,
-:class:`~obr_pin.control.safety_stop.SafetyStop`.
+This module is the supervisor, :class:`SafetySupervisor`; the retraction's plan is
+:class:`~obr_pin.control.retraction.Retraction`, and the record of a stop,
+:class:`~obr_pin.control.safety_stop.SafetyStop`, is re-exported here.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from obr_pin.control.belief import Belief
-from obr_pin.control.references import PHASES, InsertionTarget, Trajectory, min_jerk
+from obr_pin.control.references import PHASES, InsertionTarget, Trajectory
+from obr_pin.control.retraction import LEVER, PEAK_OVER_MEAN, Retraction
 from obr_pin.control.safety_stop import SafetyStop
 from obr_pin.errors import InputError, ObrPinError, UnsafeReferenceError
 from obr_pin.experiment.protocol import Controller, Event
@@ -61,9 +62,7 @@ __all__ = ["SafetyStop", "SafetySupervisor"]
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
-_LEVER = 0.1  # [m] weighs the needle direction's rate against the tip's in the retraction
 _DESIGN_FRICTION_FACTOR = 5.0  # without an identified law: the drive's friction is a few times the bare motor's
-_PEAK = 15.0 / 8.0  # peak over mean speed of a minimum-jerk segment
 _ENCODER_FAULTS = ("stalled", "encoder_jump")
 
 
@@ -226,7 +225,7 @@ class SafetySupervisor:
         self._clipped = np.zeros(5, dtype=bool)
         self.tip_error_estimate = 0.0
         self.max_tip_error_estimate = 0.0
-        self._retraction: dict[str, Any] | None = None
+        self._retraction: Retraction | None = None
 
     def drain_events(self) -> list[Event]:
         """The supervisor's and the wrapped controller's events since the last call."""
@@ -287,7 +286,7 @@ class SafetySupervisor:
             gravity = self.belief.gravity_torque(pose)
         except ObrPinError:
             return  # keep the last values: the reference passes a pose the model cannot close
-        self._jacobian = np.vstack([tip_jacobian, _LEVER * direction_jacobian])
+        self._jacobian = np.vstack([tip_jacobian, LEVER * direction_jacobian])
         self._pose_cached = pose.copy()
         stiffness = self.belief.tendon_stiffness
         self._stretch = np.zeros(5) if stiffness is None else gravity / stiffness
@@ -386,7 +385,7 @@ class SafetySupervisor:
         self.stop = SafetyStop(kind, t, None if axis is None else axis + 1, detail, size, 0.0)
         self._excluded = {axis} if axis is not None else set()
 
-    def _start_retraction(self, t: float, theta: FloatArray) -> dict[str, Any]:
+    def _start_retraction(self, t: float, theta: FloatArray) -> Retraction:
         """Plan the retraction from the present reading ``theta`` (see the module docstring)."""
         assert self.stop is not None
         link = self.belief.link_angles(theta)
@@ -399,7 +398,7 @@ class SafetySupervisor:
         except ObrPinError as error:
             self._events.append(Event(t, "safety_hold", f"cannot plan a retraction: {error}", None, "controller"))
             self.stop = replace(self.stop, held=True)
-            return {"start": start, "theta": start.copy(), "held": True}
+            return Retraction.holding(robot, start, period=self.period)
         if self.target is not None:
             depth = float((tip - self.target.entry) @ self.target.direction)
             if self.stop.kind in _ENCODER_FAULTS:  # the reading may hide how deep the needle went
@@ -408,58 +407,27 @@ class SafetySupervisor:
         else:
             distance = self.retract_distance
         self.stop = replace(self.stop, retract_distance=distance)
-        duration = max(_PEAK * distance / self.retract_speed, 10 * self.period)
-        return {
-            "t0": t, "start": start, "read0": theta.copy(), "theta": start.copy(), "rate": np.zeros(5),
-            "direction": direction, "distance": distance, "duration": duration, "held": False, "refreshed": -(10**9),
-            "jacobian": np.zeros((6, 5)),
-        }  # fmt: skip
+        duration = max(PEAK_OVER_MEAN * distance / self.retract_speed, 10 * self.period)
+        return Retraction(
+            robot, t, start, theta.copy(), direction, distance, duration, self.period, self.refresh, self.abort_error
+        )
 
     def _retraction_reference(self, t: float, theta: FloatArray) -> Reference:
         if self._retraction is None:
             self._retraction = self._start_retraction(t, theta)
-        plan = self._retraction
         assert self.stop is not None
-        if plan["held"]:
-            return Reference(plan["theta"], np.zeros(5), np.zeros(5))
-        tau = (t - plan["t0"]) / plan["duration"]
-        if tau >= 1.0:
-            if not self.stop.retracted:
-                self.stop = replace(self.stop, retracted=True)
-                self._events.append(
-                    Event(t, "retracted", f"needle drawn back {plan['distance'] * 1e3:.1f} mm along its axis",
-                          self.stop.axis, "controller")
-                )  # fmt: skip
-            return Reference(plan["theta"], np.zeros(5), np.zeros(5))
-        # lag behind the retraction, as tip displacement since the stop
-        lag = self._jacobian_at(plan, plan["theta"])[:3] @ ((theta - plan["read0"]) - (plan["theta"] - plan["start"]))
-        if float(np.linalg.norm(lag)) > self.abort_error:
-            plan["held"] = True
-            self.stop = replace(self.stop, held=True)
-            plan["theta"] = plan["start"] + (theta - plan["read0"])  # hold where the robot is
+        columns = [i for i in range(5) if i not in self._excluded and i not in self._frozen]
+        reference, news, lag = self._retraction.step(t, theta, tick=self._ticks, columns=columns)
+        if news == "retracted":
+            self.stop = replace(self.stop, retracted=True)
             self._events.append(
-                Event(t, "safety_hold", f"the robot lags its retraction by {np.linalg.norm(lag) * 1e3:.2f} mm: holding",
+                Event(t, "retracted", f"needle drawn back {self._retraction.distance * 1e3:.1f} mm along its axis",
                       self.stop.axis, "controller")
             )  # fmt: skip
-            return Reference(plan["theta"], np.zeros(5), np.zeros(5))
-        _, ds, _ = min_jerk(tau)
-        speed = plan["distance"] * float(ds) / plan["duration"]
-        jacobian = self._jacobian_at(plan, plan["theta"])
-        columns = [i for i in range(5) if i not in self._excluded and i not in self._frozen]
-        target = np.concatenate([-speed * plan["direction"], np.zeros(3)])
-        rate = np.zeros(5)
-        rate[columns] = np.linalg.lstsq(jacobian[:, columns], target, rcond=None)[0]
-        acceleration = (rate - plan["rate"]) / self.period
-        plan["theta"] = plan["theta"] + rate * self.period
-        plan["rate"] = rate
-        return Reference(plan["theta"].copy(), rate, acceleration)
-
-    def _jacobian_at(self, plan: dict[str, Any], pose: FloatArray) -> FloatArray:
-        if self._ticks - plan["refreshed"] >= self.refresh:
-            try:
-                tip_jacobian, direction_jacobian = self.belief.robot.needle_jacobian(pose, check_limits=False)
-                plan["jacobian"] = np.vstack([tip_jacobian, _LEVER * direction_jacobian])
-                plan["refreshed"] = self._ticks
-            except ObrPinError:
-                pass
-        return plan["jacobian"]
+        elif news == "held":
+            self.stop = replace(self.stop, held=True)
+            self._events.append(
+                Event(t, "safety_hold", f"the robot lags its retraction by {lag * 1e3:.2f} mm: holding",
+                      self.stop.axis, "controller")
+            )  # fmt: skip
+        return reference
