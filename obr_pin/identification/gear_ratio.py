@@ -133,8 +133,15 @@ def fit_gear_ratios(
     prior_k = np.asarray(tendon_stiffness, dtype=float)
     if prior_k.shape != (5,) or not np.all(np.isfinite(prior_k)) or np.any(prior_k <= 0.0):
         raise InputError(f"tendon_stiffness must be 5 positive numbers [N m/rad], not {tendon_stiffness!r}")
-    if not (isinstance(bias_sigma, int | float) and math.isfinite(bias_sigma) and bias_sigma > 0.0):
+    if isinstance(bias_sigma, bool) or not (
+        isinstance(bias_sigma, int | float) and math.isfinite(bias_sigma) and bias_sigma > 0.0
+    ):  # True is an int to Python, not a length
         raise InputError(f"bias_sigma must be a positive number [m], not {bias_sigma!r}")
+    if placement_sigma is not None and (
+        isinstance(placement_sigma, bool)
+        or not (isinstance(placement_sigma, int | float) and math.isfinite(placement_sigma) and placement_sigma > 0.0)
+    ):
+        raise InputError(f"placement_sigma must be a positive number [m] or None, not {placement_sigma!r}")
     data = BundleData.collect(recordings, robot, needle=needle)
     start = initial if initial is not None else recordings[0].conversion
     streams = [r.mocap for r in recordings if r.mocap is not None]
@@ -146,8 +153,6 @@ def fit_gear_ratios(
     if sigma_p is None:
         scatter = max(registrations["back"].scatter, registrations["front"].scatter, 1e-5)
         sigma_p = math.sqrt(max(scatter**2 - bias_sigma**2, (0.5 * scatter) ** 2))
-    if not (isinstance(sigma_p, int | float) and math.isfinite(sigma_p) and sigma_p > 0.0):
-        raise InputError(f"placement_sigma must be a positive number [m], not {placement_sigma!r}")
     with threadpool_limits(1):  # a few hundred unknowns: BLAS threads only contend
         fit = Bundle(data, robot, start, prior_k, registrations, float(sigma_p), float(bias_sigma))
         fit.update_load()

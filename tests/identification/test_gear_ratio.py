@@ -102,9 +102,10 @@ def test_exact_markers_recover_the_truth(exact, truth) -> None:
     count, 0.14 mrad at the link, 16 um RMS at a marker 0.2 m out, more than the markers' noise),
     so the fit's chi-square is about 1.7; ratios to 3e-4 relative, offsets to one count at the link
     (0.015 deg: along a slow sweep the rounding is correlated from frame to frame, so the fit cannot
-    average it below a fraction of a count), the lag to 0.1 ms. (Not a 4-sigma check here: the quantisation error is a function of the pose, the same
-    for every marker of a frame, so the fit's sigma, which takes residuals as independent, shrinks
-    with the marker count while this error does not; the noisy fits below check the sigmas.)"""
+    average it below a fraction of a count), the lag to 0.1 ms. (Not a 4-sigma check here: the
+    quantisation error is a function of the pose, the same for every marker of a frame, so the
+    fit's sigma, which takes residuals as independent, shrinks with the marker count while this
+    error does not; the noisy fits below check the sigmas.)"""
     assert 1.0 < exact.chi2 < 3.0
     np.testing.assert_allclose(exact.gear_ratio, truth["ratio"], rtol=3e-4)
     one_count = 2 * math.pi / CPR * truth["ratio"]  # [rad] at the link
@@ -198,15 +199,18 @@ def test_bad_data_raise_typed_errors(calibration_design, truth) -> None:
         _fit(calibration_design, [])
 
 
-def test_a_bad_bias_sigma_is_an_input_error_before_the_data_are_used(calibration_design, truth) -> None:
+def test_bad_marker_sigmas_are_input_errors_before_the_data_are_used(calibration_design, truth) -> None:
     """bias_sigma is checked first: a string used to reach ``scatter**2 - bias_sigma**2`` (a bare
     TypeError), and a bad value on no data used to be reported as the missing data."""
     sweep = _sweep(calibration_design, truth, noise=5.8e-4, placement=False, duration=4.0)
-    for bad in ("1e-4", None, -1e-4, 0.0, math.nan, math.inf):
+    for bad in ("1e-4", None, -1e-4, 0.0, math.nan, math.inf, True):
         with pytest.raises(InputError, match="bias_sigma must be a positive number"):
             _fit(calibration_design, [sweep], bias_sigma=bad)
         with pytest.raises(InputError, match="bias_sigma must be a positive number"):
             _fit(calibration_design, [], bias_sigma=bad)
+        if bad is not None:  # None: estimated from the bases' scatter
+            with pytest.raises(InputError, match="placement_sigma must be a positive number"):
+                _fit(calibration_design, [], placement_sigma=bad)
 
 
 def test_the_bundle_gradient_is_the_cost_s(calibration_design, truth) -> None:
