@@ -76,8 +76,11 @@ def test_insert_needle_graded_claims(insertion) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="issue 12 asks computed torque's true tip below the thesis's 0.678 mm; on this plant it is not "
-    "(~1.5 mm): eq. 48 tracks the MOTOR encoders, and the links lag them by the tendon stretch under gravity, "
-    "~1 mm at the tip; only stretch compensation removes it (reported, not loosened)",
+    "(~1.5-2 mm): eq. 48 has no integral, so the friction law's and the gravity model's residual torques "
+    "(~26 mN m on axis 1) over the highest stable Kp (5-10 N m/rad: tendon modes and the one-period delay) "
+    "hold ~0.3 deg on axis 1, and it tracks the MOTOR encoders, which the links lag by the tendon stretch "
+    "(~1 mm at the tip; ComputedTorque(stretch=True) takes that out and still reads ~1.9 mm on seed 0) "
+    "(reported, not loosened)",
 )
 def test_insert_needle_computed_torque_beats_the_thesis(insertion) -> None:
     assert insertion[0]["controllers"]["computed_torque"]["true_tip_rms_mm"] < 0.678
