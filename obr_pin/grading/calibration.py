@@ -6,7 +6,9 @@ attributes of :class:`obr_pin.identification.calibration.Calibration`), so this 
 nothing of the identification side.
 
 The metric that matters is the needle tip (:func:`tip_errors`): over seeded poses across the
-workspace, held at rest (the plant placed at the true angles with its tendons loaded by gravity),
+workspace (:func:`graded_poses`: the needle engaged in the front gimbal with :data:`NEEDLE_MARGIN`
+to spare at either end, so that a model a fraction of a millimetre off can close every pose too),
+held at rest (the plant placed at the true angles with its tendons loaded by gravity),
 the true tip against the tip the calibrated model computes from the same encoder counts (with the
 stretch compensation of ``Calibration.link_angles``); and, for comparison, the tip the nominal
 model computes from the counts through the design conversion (thesis Table 3's design ratios,
@@ -28,9 +30,29 @@ from obr_pin.sampling import random_thetas
 from obr_pin.sim.parameters import PlantParameters, nominal
 from obr_pin.sim.plant import Plant
 
-__all__ = ["grade", "tip_errors", "true_encoder_offsets"]
+__all__ = ["NEEDLE_MARGIN", "grade", "graded_poses", "tip_errors", "true_encoder_offsets"]
 
 FloatArray = npt.NDArray[np.float64]
+#: [m] the needle's slide through the front gimbal stays this far inside its travel (0 .. l_n) at a
+#: graded pose: a pose with the hub at the gimbal centre is the workspace's edge, where a model
+#: 0.1 mm off sees the needle out (chosen: a few times the calibration's tip residual).
+NEEDLE_MARGIN = 2e-3
+
+
+def graded_poses(robot: Any, count: int, *, seed: int) -> FloatArray:
+    """``count`` (count, 5) [rad] poses drawn uniformly inside the actuated limits that ``robot`` (the
+    truth's model) can take with the needle :data:`NEEDLE_MARGIN` inside its travel (seeded)."""
+    rng = np.random.default_rng(seed)
+    length = float(robot.params.l_n)
+    kept: list[FloatArray] = []
+    while len(kept) < count:
+        for theta in random_thetas(robot, count, seed=rng):
+            front, _ = robot.stage_points(theta, check_limits=False)
+            tip = robot.needle_tip(theta, check_limits=False)
+            slide = float((tip - front) @ robot.needle_direction(theta, check_limits=False))
+            if NEEDLE_MARGIN <= slide <= length - NEEDLE_MARGIN:
+                kept.append(theta)
+    return np.array(kept[:count])
 
 
 def true_encoder_offsets(params: PlantParameters) -> FloatArray:
@@ -45,10 +67,10 @@ def true_encoder_offsets(params: PlantParameters) -> FloatArray:
 def tip_errors(
     params: PlantParameters, calibration: Any, *, poses: int = 40, seed: int = 0
 ) -> tuple[FloatArray, FloatArray, int]:
-    """Tip errors [m] at ``poses`` seeded rest poses across the workspace (module docstring):
+    """Tip errors [m] at ``poses`` seeded rest poses across the workspace (:func:`graded_poses`):
     (calibrated (P,), nominal (P,), nominal poses the nominal model could not close)."""
     plant = Plant(params)
-    thetas = random_thetas(plant.robot, poses, seed=seed)
+    thetas = graded_poses(plant.robot, poses, seed=seed)
     model = load(calibration=calibration, rotor_as_armature=False)
     design = nominal()
     nominal_model = load(rotor_as_armature=False, **dict[str, Any](design.load_arguments))
