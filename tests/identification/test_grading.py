@@ -64,3 +64,21 @@ def test_the_truth_scores_zero_but_the_gravity_floor(seed) -> None:
     assert scores["nominal_tip_rms_mm"] > 5.0  # the design conversion and model: millimetres off
     assert not scores["limits_not_measured"]
     assert math.isfinite(scores["calibrated_tip_max_mm"])
+
+
+@pytest.mark.parametrize("seed", [15, 31])
+def test_graded_poses_keep_the_needle_inside_its_travel(seed) -> None:
+    """Seeded, inside the limits, and the needle's slide through the front gimbal NEEDLE_MARGIN inside
+    0 .. l_n (on seeds 15 and 31 an unmargined pose had the hub 3 um from the gimbal centre, which
+    the calibrated model, 0.1 mm off, saw as disengaged)."""
+    from obr_pin.grading.calibration import NEEDLE_MARGIN, graded_poses
+
+    robot = as_built(seed=seed).robot()
+    poses = graded_poses(robot, 60, seed=0)
+    assert poses.shape == (60, 5)
+    np.testing.assert_array_equal(poses, graded_poses(robot, 60, seed=0))
+    assert np.all((poses >= robot.theta_lower) & (poses <= robot.theta_upper))
+    for theta in poses:
+        front, _ = robot.stage_points(theta)
+        slide = (robot.needle_tip(theta) - front) @ robot.needle_direction(theta)
+        assert NEEDLE_MARGIN <= slide <= robot.params.l_n - NEEDLE_MARGIN
