@@ -65,7 +65,8 @@ def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[s
     if not results and not failed:
         raise InputError("no results to summarise")
     header = f"{'figure':30}{'seeds':>6}{'median':>10}{'p95':>10}{'max':>10}{'aim':>8}{'met':>9}"
-    rows, numbers = [header, "-" * len(header)], {}
+    rows: list[str] = [header, "-" * len(header)]
+    numbers: dict[str, Any] = {}
     for name, aim in AIMS.items():
         values = np.array([r[name] for r in results if name in r], dtype=float)
         values = values[np.isfinite(values)]
