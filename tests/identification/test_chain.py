@@ -19,7 +19,9 @@ from obr_pin.sim import Plant, as_built, nominal
 from obr_pin.sim.as_built import CALIBRATED_GEAR_RATIO
 from obr_pin.sim.parameters import STOP_STIFFNESS
 
-SEEDS = (1, 2, 3)
+#: Seed 1's quick calibration is pinned against the same aims by tests/test_identify_example.py
+#: (the whole identification on seed 1), so this file takes the other two of the three pinned seeds.
+SEEDS = (2, 3)
 #: The aims (issue 10), with the needle offset's, which the issue leaves open: 0.15 deg moves the
 #: tip by ~0.1 mm on average over the workspace, half the tip's budget.
 AIMS = {
