@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from obr_pin.errors import CampaignError, InputError, ObrPinError
-from obr_pin.experiment.campaign import Task, run_tasks
+from obr_pin.experiment.campaign import Task, run_tasks, saved_results
 from obr_pin.workflow.insertion import CONTROLLERS, run_seed
 
 #: Issue 12's aim for the best controller's 95th percentile [mm].
@@ -93,17 +93,6 @@ def summary(reports: list[dict], controllers: list[str], failed: int) -> tuple[s
     return "\n".join(rows), numbers
 
 
-def _saved_reports(directory: Path) -> list[dict]:
-    """The per-seed reports saved by run_tasks (its envelope: {"sha256", "body": {"result": ...}})."""
-    reports = []
-    for path in sorted(directory.glob("seed*.json")):
-        try:
-            reports.append(json.loads(json.loads(path.read_text())["body"])["result"])
-        except (OSError, ValueError, KeyError, TypeError):
-            continue
-    return reports
-
-
 def plot(numbers: dict, path: Path) -> None:
     import matplotlib
 
@@ -166,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
             failed = len(error.errors)
             for task_error in error.errors:
                 print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
-            reports = _saved_reports(args.out / "results")
+            reports = [r for r in saved_results(tasks, out_dir=args.out / "results") if r is not None]
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)
         return 1
