@@ -61,7 +61,8 @@ def calibrate_seed(seed: int, *, out_dir: str | os.PathLike[str], quick: bool = 
 
 def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[str, dict[str, Any]]:
     """A table (text) and its numbers: per graded figure of :data:`AIMS`, the median, 95th percentile
-    and max over the seeds, the aim and how many seeds met it; ``failed`` counts tasks that raised."""
+    and max over the seeds (None in the numbers where no seed has the figure), the aim and how many
+    seeds met it; ``failed`` counts tasks that raised."""
     if not results and not failed:
         raise InputError("no results to summarise")
     header = f"{'figure':30}{'seeds':>6}{'median':>10}{'p95':>10}{'max':>10}{'aim':>8}{'met':>9}"
@@ -76,8 +77,8 @@ def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[s
         else:
             median = p95 = peak = math.nan
         worst = [int(r["seed"]) for r in sorted(results, key=lambda r: -float(r.get(name, -math.inf)))[:3]]
-        numbers[name] = {"seeds": int(values.size), "median": median, "p95": p95, "max": peak, "aim": aim,
-                         "met": met, "worst_seeds": worst}  # fmt: skip
+        numbers[name] = {"seeds": int(values.size), "median": _json(median), "p95": _json(p95),
+                         "max": _json(peak), "aim": aim, "met": met, "worst_seeds": worst}  # fmt: skip
         rows.append(
             f"{name:30}{values.size:6d}{median:10.4f}{p95:10.4f}{peak:10.4f}{aim:8.3g}{met:5d}/{values.size:<3d}"
         )
@@ -86,6 +87,11 @@ def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[s
     numbers["seeds"] = sorted(int(r["seed"]) for r in results)
     numbers["calibrated_tip_rms_mm_values"] = [float(r["calibrated_tip_rms_mm"]) for r in results]
     return "\n".join(rows), numbers
+
+
+def _json(value: float) -> float | None:
+    """None for NaN (no seed had the figure): the summary is written as strict JSON."""
+    return None if math.isnan(value) else value
 
 
 def plot(results: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> None:

@@ -36,6 +36,14 @@ def test_an_aim_is_met_at_equality_and_nan_grades_are_not_counted() -> None:
     assert numbers["limits_err_deg_max"]["seeds"] == 1
 
 
+def test_a_campaign_where_every_task_failed_still_summarises_as_strict_json() -> None:
+    import json
+
+    table, numbers = summary([], failed=2)
+    assert "tasks that failed: 2" in table and numbers["calibrated_tip_rms_mm"]["max"] is None
+    json.dumps(numbers, allow_nan=False)  # what the example writes
+
+
 def test_nothing_to_summarise_is_an_error() -> None:
     with pytest.raises(InputError, match="no results"):
         summary([])
