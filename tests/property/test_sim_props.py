@@ -74,7 +74,14 @@ def test_run_options(plant: Plant, duration: object, tip_every: object, checkpoi
     plant.power_up()
 
 
-@given(save_to=st.one_of(NOT_NUMBERS, st.sampled_from(["", "/", "/nonexistent/dir/run", "/proc/run"])))
+# strings among NOT_NUMBERS ("1.0", "nan") are writable relative paths: they would save a recording
+# into the working directory, so only the unwritable ones are drawn
+@given(
+    save_to=st.one_of(
+        NOT_NUMBERS.filter(lambda value: not isinstance(value, str)),
+        st.sampled_from(["", "/", "/nonexistent/dir/run", "/proc/run"]),
+    )
+)
 def test_destinations(plant: Plant, save_to: object) -> None:
     plant.power_up()
     check(lambda: plant.run(Zero(), HeldReference(HOME), 0.002, save_to=save_to), ["save_to"])
