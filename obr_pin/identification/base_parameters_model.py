@@ -10,12 +10,14 @@ and saturation speeds, and the :class:`~obr_pin.sim.friction.DriveFriction` of f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from obr_pin.errors import InputError
 from obr_pin.experiment import AXES
 from obr_pin.identification.model import DynamicsModel
 from obr_pin.identification.regressor import BaseParameterStructure, ClosedChainRegressor
@@ -36,6 +38,9 @@ class InertialPrior:
     fitted to any robot): masses 10 %, centres of mass 3 mm per axis, rotational inertias about the
     centre of mass 20 %, rotor inertias 10 % (datasheet class); friction levels 20 mN m (motor
     side, several times the bare motors' 2 mN m).
+
+    Raises:
+        InputError: a tolerance is not positive and finite, fewer than 20 draws, a negative seed.
     """
 
     mass: float = 0.10
@@ -45,6 +50,16 @@ class InertialPrior:
     friction: float = 0.02
     samples: int = 400
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "com", "inertia", "rotor", "friction"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise InputError(f"InertialPrior.{name} must be a positive finite tolerance, not {value!r}")
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 20:
+            raise InputError(f"InertialPrior.samples must be an integer >= 20 (Monte Carlo draws), not {self.samples!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InputError(f"InertialPrior.seed must be a non-negative integer, not {self.seed!r}")
 
     def parameter_covariance(
         self, regressor: ClosedChainRegressor, model: DynamicsModel
@@ -60,7 +75,8 @@ class InertialPrior:
             for _ in range(self.samples):
                 scale = 1.0 + self.mass * rng.standard_normal()
                 lever = inertia.lever + self.com * rng.standard_normal(3)
-                rotational = inertia.inertia * (1.0 + self.inertia * rng.standard_normal())
+                # a scale, like the mass's, kept positive (a tolerance near 1 would draw negative inertias)
+                rotational = inertia.inertia * abs(1.0 + self.inertia * rng.standard_normal())
                 draws.append(pin.Inertia(inertia.mass * abs(scale), lever, rotational).toDynamicParameters())
             block = slice(10 * index, 10 * index + 10)
             covariance[block, block] = np.cov(np.array(draws).T)

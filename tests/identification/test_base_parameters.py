@@ -13,6 +13,7 @@ from obr_pin.experiment import EncoderConversion
 from obr_pin.identification.base_parameters import (
     ExcitationDesign,
     FrictionShape,
+    InertialPrior,
     excitation_experiments,
     fit_base_parameters,
     predict_torques,
@@ -232,3 +233,23 @@ def test_structure_of_random_states_is_seed_independent(design) -> None:
     for theta, dtheta, ddtheta in zip(*_states(model.robot, rng, 3), strict=True):
         rows = regressor(theta, dtheta, ddtheta)
         np.testing.assert_allclose(rows[:, other.independent] @ (other.combination @ p), rows @ p, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{"mass": 0.0}, {"com": -0.003}, {"inertia": float("inf")}, {"friction": True}, {"samples": 5}, {"seed": -1}],
+)
+def test_a_malformed_prior_is_refused(options) -> None:
+    """A zero tolerance would not be a certainty but no prior at all (the fit takes the prior's
+    pseudo-inverse), so it is refused with the rest."""
+    with pytest.raises(InputError, match="InertialPrior"):
+        InertialPrior(**options)
+
+
+def test_a_broad_rotational_tolerance_draws_no_negative_inertia(design) -> None:
+    """A tolerance of 60 % draws scales below zero (1 + 0.6 n, n < -1.7) in 400 draws: kept as
+    scales' magnitudes, the prior's covariance is finite and positive semi-definite."""
+    _, model, regressor, _ = design
+    mean, covariance = InertialPrior(inertia=0.6).parameter_covariance(regressor, model)
+    assert np.all(np.isfinite(covariance))
+    assert np.linalg.eigvalsh(covariance).min() > -1e-12 * np.abs(covariance).max()
