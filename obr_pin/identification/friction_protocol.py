@@ -47,6 +47,12 @@ class RampDesign:
         cruise: longest constant-speed time of a stroke [s]; a stroke also spans at least
             ``min_cruise`` [s] and at most the axis's safe range.
         min_cruise: shortest constant-speed time [s] (observer and tracking settle, then an average).
+        full_range: motor speeds [rad/s] of further strokes that each span the axis's whole safe
+            interval, both directions, after those of ``speeds``: the base-parameter fit separates
+            the constant part of an axis's gravity from friction's asymmetry only through the
+            gravity torque's curvature over the angles the axis moves through
+            (:mod:`obr_pin.identification.friction`), and the short slow strokes stay near the
+            interval's centre.
         acceleration: peak link acceleration of the speed-ups [rad/s^2].
         pause: rest between strokes [s].
         margins: the path's distance from the design limits.
@@ -55,25 +61,38 @@ class RampDesign:
     speeds: tuple[float, ...] = tuple(float(w) for w in np.geomspace(0.5, 22.0, 9))
     cruise: float = 3.0
     min_cruise: float = 1.0
+    full_range: tuple[float, ...] = (1.0, 3.0, 9.0)
     acceleration: float = 15.0
     pause: float = 0.25
     margins: PathMargins = field(default_factory=PathMargins)
 
     @classmethod
     def quick(cls) -> RampDesign:
-        return cls(speeds=(0.5, 1.6, 5.0, 12.0, 20.0), cruise=0.8, min_cruise=0.5, pause=0.15)
+        return cls(speeds=(0.5, 1.6, 5.0, 12.0, 20.0), cruise=0.8, min_cruise=0.5, full_range=(2.0, 6.0), pause=0.15)
+
+    def __post_init__(self) -> None:
+        for name in ("speeds", "full_range"):
+            values = getattr(self, name)
+            if not isinstance(values, tuple) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in values
+            ):
+                raise InputError(f"RampDesign.{name} must be a tuple of positive finite motor speeds [rad/s], not {values!r}")
+        if not self.speeds:
+            raise InputError("RampDesign.speeds must name at least one motor speed")
 
 
 def _rest_pose(model: DynamicsModel, axis: int, margins: PathMargins) -> tuple[FloatArray, tuple[float, float]]:
     """The rest pose of the other axes and the safe interval of ``axis``: the design home, unless
-    opening or closing the rhombi (0, +-10, +-20 deg each way) leaves the axis a wider safe
-    interval (axis 3 at home is held to ~30 deg by the needle slide; open rhombi give it ~44)."""
+    opening or closing the rhombi (0, +-10, +-20, +-30 deg each way) leaves the axis a wider safe
+    interval (axis 3 at home is held to ~30 deg by the needle slide; rhombi opened 30 deg give it
+    ~60). Axis 3's range matters most: over it, the curvature of its gravity torque is all that
+    separates the gravity's constant part from friction's asymmetry (:mod:`.friction`)."""
     robot = model.robot
     home = robot.home
     best = (home, safe_interval(robot, home, axis, margins))
     if best[1][1] - best[1][0] >= 0.6 * (robot.theta_upper[axis] - robot.theta_lower[axis]):
         return best
-    for front, back in itertools.product((-20.0, -10.0, 0.0, 10.0, 20.0), repeat=2):
+    for front, back in itertools.product((-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0), repeat=2):
         rest = home + np.deg2rad([-front, front, 0.0, -back, back])
         rest[axis] = home[axis]
         try:
@@ -97,7 +116,8 @@ def ramp_experiments(
 ) -> list[Experiment]:
     """One experiment per axis (0-4): strokes at each of ``design.speeds`` (motor side, converted to
     link speeds with the conversion's ratio), + then -, over an interval centred in the axis's safe
-    range, as long as the cruise time asks, within that range; the other axes rest at the design home.
+    range, as long as the cruise time asks, within that range, then at each of ``design.full_range``
+    over the whole safe range; the other axes rest at the pose of :func:`_rest_pose`.
 
     The metadata lists each stroke's constant-speed sample range and signed motor speed
     (``"strokes"``: [first, last, speed]) for :func:`fit_friction`.
@@ -117,11 +137,12 @@ def ramp_experiments(
         strokes: list[tuple[float, float, float]] = []
         measured_speed: list[float | None] = []  # the motor speed of each measured stroke, None for moves
         position = centre
-        for motor_speed in design.speeds:
+        plan = [(w, False) for w in design.speeds] + [(w, True) for w in design.full_range]
+        for motor_speed, whole in plan:
             speed = motor_speed * conversion.gear_ratio[axis]
             rise = math.pi * speed / (2.0 * design.acceleration)
             wanted = speed * design.cruise + speed * rise
-            half = min(half_range, 0.5 * wanted)
+            half = half_range if whole else min(half_range, 0.5 * wanted)
             half = max(half, min(half_range, 0.5 * (speed * design.min_cruise + speed * rise)))
             a, b = centre - half, centre + half
             if abs(position - a) > 1e-12:

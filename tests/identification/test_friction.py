@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from obr_pin.errors import DataError
+from obr_pin.errors import DataError, InputError
 from obr_pin.experiment import EncoderConversion
 from obr_pin.identification.friction import FrictionPoints, RampDesign, fit_friction, friction_points, ramp_experiments
 from obr_pin.identification.trajectories import path_violation
@@ -105,7 +105,8 @@ def test_ramps_stroke_both_ways_at_the_planned_speeds_on_a_safe_path(design, ram
         axis = experiment.metadata["axis"] - 1
         strokes = experiment.metadata["strokes"]
         speeds = sorted(s[2] for s in strokes)
-        assert speeds == sorted([*plan.speeds, *(-w for w in plan.speeds)])
+        planned = (*plan.speeds, *plan.full_range)
+        assert speeds == sorted([*planned, *(-w for w in planned)])
         reference = experiment.reference
         for first, last, motor in strokes:
             rate = reference.dtheta[first : last + 1, axis]
@@ -115,6 +116,33 @@ def test_ramps_stroke_both_ways_at_the_planned_speeds_on_a_safe_path(design, ram
         assert np.ptp(others, axis=0).max() == 0.0  # the other axes rest
         assert path_violation(model.robot, reference.theta[::50], plan.margins) is None
         np.testing.assert_allclose(reference.dtheta[[0, -1]], 0.0)
+
+
+def test_full_range_strokes_span_the_whole_safe_interval(ramps) -> None:
+    """The last strokes (``full_range``) reach both ends of what the axis travels in the whole
+    experiment (the safe interval less the speed-up), which the short slow strokes do not; axis 3
+    rests with the rhombi opened for it, so it sweeps far more than the ~28 deg it has at home."""
+    _, plan, experiments = ramps
+    for experiment in experiments:
+        axis = experiment.metadata["axis"] - 1
+        theta = experiment.reference.theta[:, axis]
+        whole = 2 * len(plan.full_range)
+        cruising = [theta[first : last + 1] for first, last, _ in experiment.metadata["strokes"]]
+        reach = np.concatenate(cruising[-whole:])
+        short = np.concatenate(cruising[:2])
+        assert np.ptp(short) < 0.5 * np.ptp(reach)
+        assert np.ptp(reach) > 0.9 * np.ptp(theta)
+        if axis == 2:
+            assert np.degrees(np.ptp(theta)) > 45.0
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{"speeds": ()}, {"speeds": (1.0, -2.0)}, {"full_range": (float("nan"),)}, {"full_range": [2.0]}, {"speeds": (True,)}],
+)
+def test_a_malformed_ramp_design_is_refused(options) -> None:
+    with pytest.raises(InputError, match="RampDesign"):
+        RampDesign(**options)
 
 
 def test_observer_points_on_synthetic_ramps_recover_the_law(design, ramps) -> None:
