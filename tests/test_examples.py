@@ -177,6 +177,33 @@ def test_calibration_monte_carlo_one_seed(tmp_path) -> None:
     assert (tmp_path / "results" / "seed0003.json").stat().st_mtime_ns == stamp  # resumed
 
 
+@pytest.mark.slow
+def test_identification_monte_carlo_one_seed_reusing_its_calibration(tmp_path) -> None:
+    """One seed's calibration (the calibration campaign), then the identification campaign on it
+    with the FRF of one axis: the calibration is reused (graded the same), the dynamics aims are
+    met, and a second call resumes without running anything."""
+    calibrations = tmp_path / "calibrations"
+    run("examples/calibration_monte_carlo.py", "--seeds", "1", "--first-seed", "2", "--out", str(calibrations),
+        "--workers", "1")  # fmt: skip
+    out = tmp_path / "identification"
+    args = ("--seeds", "1", "--first-seed", "2", "--frf-axes", "4", "--calibrations", str(calibrations),
+            "--out", str(out), "--workers", "1")  # fmt: skip
+    output = run("examples/identification_monte_carlo.py", *args)
+    assert "friction_rms_rel per axis" in output
+    from obr_pin.experiment.campaign import Task, saved_results
+
+    (result,) = saved_results([Task("seed0002", len, ())], out_dir=out / "results")
+    assert result["calibration_reused"] and result["frf_axes"] == [4]
+    (first,) = saved_results([Task("seed0002", len, ())], out_dir=calibrations / "results")
+    assert result["calibrated_tip_rms_mm"] == first["calibrated_tip_rms_mm"]
+    summary = json.loads((out / "summary.json").read_text())
+    for name in ("friction_rms_rel_max", "frf_freq_rel_err_max", "heldout_identified_over_nominal"):
+        assert summary[name]["met"] == 1, (name, summary[name])
+    stamp = (out / "results" / "seed0002.json").stat().st_mtime_ns
+    run("examples/identification_monte_carlo.py", *args)
+    assert (out / "results" / "seed0002.json").stat().st_mtime_ns == stamp  # resumed
+
+
 def test_calibration_monte_carlo_refuses_bad_counts(tmp_path) -> None:
     result = subprocess.run(
         [sys.executable, str(ROOT / "examples/calibration_monte_carlo.py"), "--seeds", "0", "--out", str(tmp_path)],

@@ -25,9 +25,8 @@ asymmetry of friction; use the identified gravity (:mod:`obr_pin.identification.
 which separates the two only through the curvature of the gravity torque over the angles each axis
 moves through), and the report quotes what remains. That curvature is small over a few tens of
 degrees (axis 3's gravity is nearly a cosine about its mid-range), so the ramps end with strokes over
-each axis's whole safe range (``RampDesign.full_range``): without them, the short slow strokes stay
-near the middle of the range and axis 3's constant gravity part, on one robot, came out 14 mN m off
-(link side; 14 % of its friction), with them it is found to a tenth of that.
+each axis's whole safe range (``RampDesign.full_range``; the short slow strokes stay near its
+middle). How well the two are separated over many drawn robots: ``examples/identification_monte_carlo.py``.
 
 This module is the law's fit, :func:`fit_friction`, and re-exports the rest:
 :mod:`~obr_pin.identification.friction_protocol` (the ramps) and

@@ -13,7 +13,6 @@ runs the tasks on a dask cluster.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -21,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from obr_pin.errors import InputError
 from obr_pin.grading.calibration import grade
 from obr_pin.identification import CALIBRATION_LAYOUT
 from obr_pin.identification.chain import calibrate
 from obr_pin.sim import Plant, as_built, nominal
+from obr_pin.workflow.aim_table import aim_summary
 
 __all__ = ["AIMS", "GRADED_POSES", "calibrate_seed", "plot", "summary"]
 
@@ -60,38 +59,12 @@ def calibrate_seed(seed: int, *, out_dir: str | os.PathLike[str], quick: bool = 
 
 
 def summary(results: Sequence[Mapping[str, Any]], *, failed: int = 0) -> tuple[str, dict[str, Any]]:
-    """A table (text) and its numbers: per graded figure of :data:`AIMS`, the median, 95th percentile
-    and max over the seeds (None in the numbers where no seed has the figure), the aim and how many
-    seeds met it; ``failed`` counts tasks that raised."""
-    if not results and not failed:
-        raise InputError("no results to summarise")
-    header = f"{'figure':30}{'seeds':>6}{'median':>10}{'p95':>10}{'max':>10}{'aim':>8}{'met':>9}"
-    rows: list[str] = [header, "-" * len(header)]
-    numbers: dict[str, Any] = {}
-    for name, aim in AIMS.items():
-        values = np.array([r[name] for r in results if name in r], dtype=float)
-        values = values[np.isfinite(values)]
-        met = int(np.sum(values <= aim))
-        if values.size:
-            median, p95, peak = float(np.median(values)), float(np.percentile(values, 95)), float(np.max(values))
-        else:
-            median = p95 = peak = math.nan
-        worst = [int(r["seed"]) for r in sorted(results, key=lambda r: -float(r.get(name, -math.inf)))[:3]]
-        numbers[name] = {"seeds": int(values.size), "median": _json(median), "p95": _json(p95),
-                         "max": _json(peak), "aim": aim, "met": met, "worst_seeds": worst}  # fmt: skip
-        rows.append(
-            f"{name:30}{values.size:6d}{median:10.4f}{p95:10.4f}{peak:10.4f}{aim:8.3g}{met:5d}/{values.size:<3d}"
-        )
-    rows.append(f"tasks that failed: {failed}")
-    numbers["failed"] = int(failed)
-    numbers["seeds"] = sorted(int(r["seed"]) for r in results)
+    """A table (text) and its numbers (:func:`obr_pin.workflow.aim_table.aim_summary` against
+    :data:`AIMS`), with every seed's tip residual (``calibrated_tip_rms_mm_values``); ``failed``
+    counts tasks that raised."""
+    table, numbers = aim_summary(results, AIMS, failed=failed)
     numbers["calibrated_tip_rms_mm_values"] = [float(r["calibrated_tip_rms_mm"]) for r in results]
-    return "\n".join(rows), numbers
-
-
-def _json(value: float) -> float | None:
-    """None for NaN (no seed had the figure): the summary is written as strict JSON."""
-    return None if math.isnan(value) else value
+    return table, numbers
 
 
 def plot(results: Sequence[Mapping[str, Any]], path: str | os.PathLike[str]) -> None:

@@ -138,6 +138,7 @@ def identify(
     workers: int | None = None,
     progress: bool = False,
     plots: bool = True,
+    calibration: Calibration | None = None,
     log: Callable[[str], None] | None = None,
 ) -> IdentificationResult:
     """Run calibration, FRF and dynamics identification on ``rigs`` (module docstring, step 2).
@@ -151,10 +152,14 @@ def identify(
         scheduler, workers: of the FRF campaign (:func:`~obr_pin.experiment.campaign.run_campaign`:
             None for a local cluster, ``"serial"``, or a scheduler address).
         progress: progress bars of the runs; ``plots``: draw every procedure's figures.
+        calibration: a calibration already made of this robot (e.g. by
+            ``examples/calibration_monte_carlo.py``): the calibration rig is not run, the report
+            says ``{"reused": true}``, and the FRF and dynamics use it.
         log: called with a line per stage (default: the module logger).
 
     Raises:
-        InputError: ``nominal`` is not a parameter set, or the FRF axes are malformed.
+        InputError: ``nominal`` is not a parameter set, ``calibration`` not a calibration, or the
+            FRF axes are malformed.
         PlantCrashedError, CampaignError, DataError, FitError: from the procedures (their messages
             name the experiment; the recordings so far are saved).
     """
@@ -164,19 +169,30 @@ def identify(
     axes = tuple(frf_axes)
     if rigs.frf is not None and (not axes or any(a not in AXES_ALL for a in axes) or len(set(axes)) != len(axes)):
         raise InputError(f"frf_axes must be distinct axes 1-5, not {frf_axes!r}")
+    if calibration is not None and not isinstance(calibration, Calibration):
+        raise InputError(f"calibration must be a Calibration or None, not {type(calibration).__name__}")
     folder = Path(out_dir)
     timings: dict[str, float] = {}
     written: dict[str, list[Path]] = {}
 
-    say("calibration: sweeps, stop presses and the final fit" + (" (quick)" if quick else ""))
     tick = time.monotonic()
-    calibration, calibration_report = calibrate(
-        rigs.calibration, nominal=nominal, quick=quick, out_dir=folder / "calibration", progress=progress, plots=plots
-    )
+    if calibration is None:
+        say("calibration: sweeps, stop presses and the final fit" + (" (quick)" if quick else ""))
+        calibration, calibration_report = calibrate(
+            rigs.calibration,
+            nominal=nominal,
+            quick=quick,
+            out_dir=folder / "calibration",
+            progress=progress,
+            plots=plots,
+        )
+        if plots:
+            written["calibration"] = sorted((folder / "calibration" / "plots").glob("*.png"))
+        say(f"calibration: done in {time.monotonic() - tick:.1f} s")
+    else:
+        calibration_report = {"reused": True, "protocol": calibration.protocol}
+        say("calibration: reused")
     timings["calibration"] = time.monotonic() - tick
-    if plots:
-        written["calibration"] = sorted((folder / "calibration" / "plots").glob("*.png"))
-    say(f"calibration: done in {timings['calibration']:.1f} s")
 
     models: dict[int, AxisFrequencyModel] = {}
     frf_report: dict[str, Any] | None = None
