@@ -14,7 +14,9 @@ Results come back as a :class:`RecordingSet`: a sequence that loads each recordi
 when asked (a full FRF protocol is gigabytes of recordings; none is held in memory here).
 
 Workers run with one BLAS/OpenMP/numba thread each (environment set before they start, and
-``threadpoolctl`` inside the task), so N workers use N cores, not N x cores.
+``threadpoolctl`` inside the task), so N workers use N cores, not N x cores. This module is what a
+task is and where its result goes; the engine that runs them (serially or on dask, resuming,
+reporting failures) is :mod:`obr_pin.experiment.campaign_engine`.
 """
 
 from __future__ import annotations
@@ -23,13 +25,13 @@ import hashlib
 import json
 import logging
 import os
-import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, overload
 
-from obr_pin.errors import CampaignError, DataError, InputError, TaskError
+from obr_pin.errors import DataError, InputError
+from obr_pin.experiment.campaign_engine import Job, run_jobs
 from obr_pin.experiment.protocol import Experiment, Rig
 from obr_pin.experiment.recording import Recording
 from obr_pin.io import write_text_atomic
@@ -37,19 +39,7 @@ from obr_pin.io import write_text_atomic
 __all__ = ["RecordingSet", "Task", "recording_path", "run_campaign", "run_tasks", "saved_results"]
 
 _LOG = logging.getLogger(__name__)
-#: Environment of the worker processes: one thread for every numerical library (the work is
-#: parallel across processes; threads inside each would fight over the same cores).
-WORKER_ENVIRONMENT = {
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "BLIS_NUM_THREADS": "1",
-    "VECLIB_MAXIMUM_THREADS": "1",
-    "NUMEXPR_NUM_THREADS": "1",
-    "NUMBA_NUM_THREADS": "1",
-}
 _RESULT_KIND = "obr-pin task result"
-SERIAL = "serial"
 
 
 @dataclass(frozen=True)
@@ -154,10 +144,10 @@ def run_campaign(
     directory = _prepare(out_dir)
     paths = [recording_path(directory, e) for e in experiments]
     jobs = [
-        _Job(e.name, _execute, (e, rig_factory, str(path)), path, _complete_recording(e))
+        Job(e.name, _execute, (e, rig_factory, str(path)), path, _complete_recording(e))
         for e, path in zip(experiments, paths, strict=True)
     ]
-    _run(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="run")
+    run_jobs(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="run")
     return RecordingSet(paths)
 
 
@@ -193,8 +183,8 @@ def run_tasks(
     for task in tasks:
         path = None if directory is None else directory / f"{task.name}.json"
         arguments = (task, None if path is None else str(path))
-        jobs.append(_Job(task.name, _call, arguments, path, _stored_result(task.name)))
-    results = _run(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="task")
+        jobs.append(Job(task.name, _call, arguments, path, _stored_result(task.name)))
+    results = run_jobs(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="task")
     return [results[job.name] for job in jobs]
 
 
@@ -295,146 +285,6 @@ def _stored_result(name: str) -> Callable[[Path], Any]:
         return content["result"]
 
     return check
-
-
-# ---------------------------------------------------------------------- the engine
-@dataclass(frozen=True)
-class _Job:
-    name: str
-    function: Callable[..., Any]
-    args: tuple[Any, ...]
-    path: Path | None
-    stored: Callable[[Path], Any]
-
-
-def _run(
-    jobs: Sequence[_Job], *, scheduler: object, workers: int | None, progress: bool, resume: bool, unit: str
-) -> dict[str, Any]:
-    if not isinstance(progress, bool) or not isinstance(resume, bool):
-        raise InputError(f"progress and resume must be True or False, not {progress!r} and {resume!r}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise InputError(f"workers must be a positive integer or None, not {workers!r}")
-    results: dict[str, Any] = {}
-    pending: list[_Job] = []
-    for job in jobs:
-        if resume and job.path is not None and job.path.exists():
-            try:
-                results[job.name] = job.stored(job.path)
-                continue
-            except DataError as error:
-                _LOG.warning("%s %r is run again: %s", unit, job.name, error)
-        pending.append(job)
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), unit=unit, disable=not progress, desc="campaign")
-    errors: list[TaskError] = []
-    try:
-        if pending:
-            if scheduler == SERIAL:
-                _run_serial(pending, results, errors, bar)
-            else:
-                _run_distributed(pending, results, errors, bar, scheduler=scheduler, workers=workers)
-    finally:
-        bar.close()
-    if errors:
-        order = {job.name: i for i, job in enumerate(jobs)}
-        errors.sort(key=lambda e: order[e.name])
-        raise CampaignError(tuple(errors), completed=len(results), total=len(jobs))
-    return results
-
-
-def _failure(name: str, error: BaseException, trace: str | None = None) -> TaskError:
-    text = trace if trace is not None else "".join(traceback.format_exception(error))
-    return TaskError(name, type(error).__name__, str(error), text)
-
-
-def _run_serial(pending: Sequence[_Job], results: dict[str, Any], errors: list[TaskError], bar: Any) -> None:
-    for job in pending:
-        try:
-            results[job.name] = job.function(*job.args)
-        except Exception as error:  # every task error is reported, named; interrupts propagate
-            errors.append(_failure(job.name, error))
-        bar.update(1)
-
-
-def _run_distributed(
-    pending: Sequence[_Job],
-    results: dict[str, Any],
-    errors: list[TaskError],
-    bar: Any,
-    *,
-    scheduler: object,
-    workers: int | None,
-) -> None:
-    import cloudpickle
-    import dask
-    from distributed import Client, LocalCluster, as_completed
-
-    for job in pending:  # before starting anything: a task that cannot travel is the caller's error
-        try:
-            cloudpickle.dumps((job.function, job.args))
-        except Exception as error:  # pickling raises anything (TypeError, RuntimeError, PicklingError)
-            raise InputError(
-                f"{job.name!r} cannot be sent to a worker: {type(error).__name__}: {error} (controller and rig "
-                "factories must pickle: classes or functools.partial of picklable arguments)"
-            ) from None
-    cluster = None
-    if scheduler is None:
-        count = workers if workers is not None else _usable_cores()
-        try:
-            environment = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **WORKER_ENVIRONMENT}
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": environment}):
-                cluster = LocalCluster(
-                    n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":0",
-                    silence_logs=logging.CRITICAL,
-                )  # fmt: skip
-        except RuntimeError as error:  # the spawned workers re-import a script without a main guard
-            raise InputError(
-                f"the local cluster's worker processes did not start ({error}); a script that runs a campaign "
-                "must do it under `if __name__ == '__main__':` (workers are spawned and import the script), "
-                "or pass scheduler='serial'"
-            ) from None
-        client = Client(cluster, set_as_default=False)
-    elif isinstance(scheduler, Client):
-        client = scheduler
-    elif isinstance(scheduler, str):
-        client = Client(scheduler, set_as_default=False)
-    else:
-        raise InputError(f"scheduler must be None, 'serial', an address or a distributed.Client, not {scheduler!r}")
-    owned = client is not scheduler
-    try:
-        futures = {}
-        for job in pending:
-            # pure=False: a re-run must run (it may follow a corrupt file with the same arguments)
-            future = client.submit(job.function, *job.args, key=f"obr-{job.name}-{os.urandom(4).hex()}", pure=False)
-            futures[future] = job
-        try:
-            for future in as_completed(list(futures), loop=client.loop):
-                job = futures[future]
-                if future.status == "error":
-                    failure = future.exception()
-                    trace = "".join(traceback.format_tb(future.traceback())) if future.traceback() else None
-                    errors.append(_failure(job.name, failure, trace))
-                elif future.status == "cancelled":
-                    errors.append(TaskError(job.name, "CancelledError", "the task was cancelled", ""))
-                else:
-                    results[job.name] = future.result()
-                bar.update(1)
-        except BaseException:
-            client.cancel(list(futures))
-            raise
-    finally:
-        if owned:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-
-
-def _usable_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _prepare(out_dir: object) -> Path:
