@@ -19,8 +19,8 @@ import json
 import sys
 from pathlib import Path
 
-from obr_pin.errors import CampaignError, InputError, ObrPinError
-from obr_pin.experiment.campaign import Task, run_tasks, saved_results
+from obr_pin.errors import InputError, ObrPinError
+from obr_pin.experiment.campaign import Task, run_tasks_collect
 from obr_pin.io import write_text_atomic
 from obr_pin.workflow.calibration_campaign import calibrate_seed, plot, summary
 
@@ -51,15 +51,12 @@ def main(argv: list[str] | None = None) -> int:
             )
             for seed in range(args.first_seed, args.first_seed + args.seeds)
         ]
-        try:
-            results = run_tasks(
-                tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers, progress=True
-            )
-        except CampaignError as error:
-            failed = len(error.errors)
-            for task_error in error.errors:
-                print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
-            results = [r for r in saved_results(tasks, out_dir=args.out / "results") if r is not None]
+        results, errors = run_tasks_collect(
+            tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers
+        )
+        failed = len(errors)
+        for task_error in errors:
+            print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
         table, numbers = summary(results, failed=failed)
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)

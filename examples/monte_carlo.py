@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from obr_pin.errors import CampaignError, InputError, ObrPinError
-from obr_pin.experiment.campaign import Task, run_tasks, saved_results
+from obr_pin.errors import InputError, ObrPinError
+from obr_pin.experiment.campaign import Task, run_tasks_collect
 from obr_pin.workflow.insertion import CONTROLLERS, run_seed
 
 #: Issue 12's aim for the best controller's 95th percentile [mm].
@@ -146,16 +146,12 @@ def main(argv: list[str] | None = None) -> int:
             )
             for seed in seeds
         ]
-        failed = 0
-        try:
-            reports = run_tasks(
-                tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers, progress=True
-            )
-        except CampaignError as error:
-            failed = len(error.errors)
-            for task_error in error.errors:
-                print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
-            reports = [r for r in saved_results(tasks, out_dir=args.out / "results") if r is not None]
+        reports, errors = run_tasks_collect(
+            tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers
+        )
+        failed = len(errors)
+        for task_error in errors:
+            print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)
         return 1

@@ -16,7 +16,15 @@ import pytest
 
 from obr_pin.errors import CampaignError, InputError, TaskError
 from obr_pin.experiment import Experiment, HeldReference, Recording
-from obr_pin.experiment.campaign import RecordingSet, Task, recording_path, run_campaign, run_tasks, saved_results
+from obr_pin.experiment.campaign import (
+    RecordingSet,
+    Task,
+    recording_path,
+    run_campaign,
+    run_tasks,
+    run_tasks_collect,
+    saved_results,
+)
 from obr_pin.frozen import FrozenDict
 from obr_pin.identification.frf_protocol import SineDwellController
 from obr_pin.sim import Plant, nominal
@@ -211,6 +219,17 @@ def test_saved_results_are_what_survived_a_failed_campaign(tmp_path):
     assert saved_results(tasks, out_dir=tmp_path / "nowhere") == [None, None, None]
     with pytest.raises(InputError, match="Task"):
         saved_results(["fine"], out_dir=tmp_path)  # type: ignore[list-item]
+
+
+def test_collecting_keeps_the_survivors_and_names_the_failures(tmp_path):
+    import math
+
+    tasks = [Task("fine", math.sqrt, (4.0,)), Task("negative", math.sqrt, (-1.0,)), Task("later", math.sqrt, (9.0,))]
+    results, errors = run_tasks_collect(tasks, out_dir=tmp_path, scheduler="serial", progress=False)
+    assert results == [2.0, 3.0]
+    assert [(e.name, e.error_type) for e in errors] == [("negative", "ValueError")]
+    results, errors = run_tasks_collect(tasks[::2], out_dir=tmp_path, scheduler="serial", progress=False)
+    assert results == [2.0, 3.0] and errors == ()
 
 
 def _thread_settings() -> dict[str, object]:

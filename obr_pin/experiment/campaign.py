@@ -30,13 +30,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, overload
 
-from obr_pin.errors import DataError, InputError
+from obr_pin.errors import CampaignError, DataError, InputError, TaskError
 from obr_pin.experiment.campaign_engine import Job, run_jobs
 from obr_pin.experiment.protocol import Experiment, Rig
 from obr_pin.experiment.recording import Recording
 from obr_pin.io import write_text_atomic
 
-__all__ = ["RecordingSet", "Task", "recording_path", "run_campaign", "run_tasks", "saved_results"]
+__all__ = ["RecordingSet", "Task", "recording_path", "run_campaign", "run_tasks", "run_tasks_collect", "saved_results"]
 
 _LOG = logging.getLogger(__name__)
 _RESULT_KIND = "obr-pin task result"
@@ -186,6 +186,28 @@ def run_tasks(
         jobs.append(Job(task.name, _call, arguments, path, _stored_result(task.name)))
     results = run_jobs(jobs, scheduler=scheduler, workers=workers, progress=progress, resume=resume, unit="task")
     return [results[job.name] for job in jobs]
+
+
+def run_tasks_collect(
+    tasks: Sequence[Task],
+    *,
+    out_dir: str | os.PathLike[str],
+    scheduler: object = None,
+    workers: int | None = None,
+    progress: bool = True,
+) -> tuple[list[Any], tuple[TaskError, ...]]:
+    """:func:`run_tasks` for a Monte Carlo that reports what it has: the results of the tasks that
+    succeeded (now or in an earlier call; in the tasks' order) and the failures (empty if none),
+    instead of one :class:`~obr_pin.errors.CampaignError` for the lot.
+
+    Raises:
+        InputError: as :func:`run_tasks`.
+    """
+    try:
+        return run_tasks(tasks, out_dir=out_dir, scheduler=scheduler, workers=workers, progress=progress), ()
+    except CampaignError as error:
+        survivors = [r for r in saved_results(tasks, out_dir=out_dir) if r is not None]
+        return survivors, tuple(error.errors)
 
 
 def saved_results(tasks: Sequence[Task], *, out_dir: str | os.PathLike[str]) -> list[Any]:
