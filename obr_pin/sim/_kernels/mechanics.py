@@ -210,20 +210,14 @@ def stops(
         j = axes[i]
         theta, rate = q[j], v[j]
         tau = 0.0
-        side = 0
-        if theta < table[0, i]:
-            side = -1
-            tau = table[2, i] * (table[0, i] - theta) - table[3, i] * rate
-            if tau < 0.0:
+        side = -1 if theta < table[0, i] else (1 if theta > table[1, i] else 0)
+        if side != 0:
+            elastic = table[2, i] * (table[0 if side < 0 else 1, i] - theta)  # pushes back into the range
+            tau = elastic - table[3, i] * rate
+            if side * tau > 0.0:  # unilateral: the stop never pulls the axis on (lower: tau >= 0)
                 tau = 0.0
-        elif theta > table[1, i]:
-            side = 1
-            tau = table[2, i] * (table[1, i] - theta) - table[3, i] * rate
-            if tau > 0.0:
-                tau = 0.0
-        if side != 0 and tau != 0.0:
-            elastic = table[2, i] * ((table[0, i] - theta) if side < 0 else (table[1, i] - theta))
-            lost += (elastic - tau) * rate  # the damper's share of the work, >= 0 while it pushes
+            else:
+                lost += (elastic - tau) * rate  # the damper's share of the work, >= 0 while it pushes
         stop_torque[i] = tau
         contact[i] = side
         joint_torque[j] += tau
