@@ -87,7 +87,7 @@ def identify_seed(
         nominal=nominal(),
         out_dir=out_dir,
         quick=quick,
-        frf_axes=axes or (1,),
+        frf_axes=axes,
         scheduler="serial",
         plots=False,
         calibration=reused,
