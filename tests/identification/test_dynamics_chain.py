@@ -5,16 +5,14 @@ isolates the dynamics estimators' own error from the calibration's, which the le
 in; one slow test repeats a seed with a conversion off by the calibration's aims.
 
 Aims (issue 10): friction within 10 % of stiction RMS over the ramp speeds; base parameters better
-than nominal on held-out motion. Axis 3's friction asymmetry is the known weak spot: its constant
-part is indistinguishable from the back stage's out-of-plane centre of mass (gravity ~ cos theta3,
-nearly constant over the +-20 deg the needle slide allows), so the fit keeps the design's value of
-it and the asymmetry inherits the design's gravity error there (measured: 13.6 % on seed 2 with
-the full protocol, 9.0 % quick). That axis is held to its own reported uncertainty instead.
+than nominal on held-out motion. Axis 3 was the weak spot: its gravity is nearly a cosine over the
+range the needle slide allows, so the gravity's constant part is told from friction's asymmetry
+only by that cosine's curvature; the ramps' full-range strokes (``RampDesign.full_range``) give
+the fit that curvature, and axis 3 is now held to the same aims as the others.
 """
 
 from __future__ import annotations
 
-import math
 import tokenize
 from dataclasses import replace
 from pathlib import Path
@@ -53,14 +51,13 @@ def chains(tmp_path_factory):
 
 
 def _check_friction(result, params, grades) -> None:
-    """Axes 1, 2, 4, 5 within the aim (10 %); axis 3 within 3 of its reported standard deviations
-    of the asymmetry (gravity's and the fit's) and within 15 % (module docstring)."""
+    """Every axis within the aim (10 %), and within 3 of its reported standard deviations (the
+    fit's and the gravity's, which the asymmetry carries) or 2 %."""
     friction = np.array(grades["friction_rms_rel"])
-    assert np.all(friction[[0, 1, 3, 4]] <= 0.10), friction
-    stiction = np.mean(params.friction.stiction[2])
-    reported = math.hypot(result.friction.asymmetry_std[2], float(np.nanmax(result.friction.levels_std[2, :, 0])))
-    assert friction[2] <= max(3.0 * reported / stiction, 0.02), (friction[2], reported / stiction)
-    assert friction[2] <= 0.15
+    assert np.all(friction <= 0.10), friction
+    stiction = np.mean(params.friction.stiction, axis=1)
+    reported = np.hypot(result.friction.asymmetry_std, np.nanmax(result.friction.levels_std[:, :, 0], axis=1))
+    assert np.all(friction <= np.maximum(3.0 * reported / stiction, 0.02)), (friction, reported / stiction)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
@@ -83,14 +80,16 @@ def test_base_parameters_beat_the_nominal_model_on_held_out_motion(chains, seed)
 def test_identified_gravity_against_the_truth(chains, seed) -> None:
     """At the holding poses: the identified gravity's RMS error over all axes at most the nominal
     model's, and within 6 mN m per axis on axes 1, 2, 4, 5 (measured 0.3-4 mN m; the design's
-    errors are up to 28 mN m); axis 3 at most the design's error plus 3 mN m (module docstring)."""
+    errors are up to 28 mN m); axis 3, whose constant part only the curvature over its range
+    separates (module docstring), at most the design's error plus 3 mN m (measured up to 6.8 mN m
+    on these seeds; over 100 calibrated seeds, README, up to 10.9)."""
     _, _, _, _, _, _, grades = chains[seed]
     errors = grades["gravity_error_at_holding_poses"]
     identified = np.array(errors["identified"]["rms_mNm"])
     design = np.array(errors["nominal"]["rms_mNm"])
     assert np.sqrt(np.mean(identified**2)) <= np.sqrt(np.mean(design**2))
     assert np.all(identified[[0, 1, 3, 4]] < 6.0), identified
-    assert identified[2] <= design[2] + 3.0
+    assert identified[2] <= design[2] + 3.0, (identified, design)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
