@@ -4,7 +4,8 @@ Contract: :func:`weighted_residuals` is the real-stacked weighted relative error
 ``(H_model - H_k) / |H_k|`` (with the Coulomb describing function when asked); :func:`refine` the
 free ``scipy.optimize.least_squares`` fit from a start (friction level bounded below by zero);
 :func:`refine_stable` the same with the denominator held stable as a product of factors
-``x^2 + e^p x + e^q``, its result reported in the polynomial coefficients.
+``x^2 + e^p x + e^q`` (p, q within e^20 of their start), its result reported in the polynomial
+coefficients. A least squares that fails numerically raises :class:`~obr_pin.errors.FitError`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ __all__ = ["refine", "refine_stable", "weighted_residuals"]
 
 FloatArray = npt.NDArray[np.float64]
 ComplexArray = npt.NDArray[np.complex128]
+#: How far (in natural log) the stable fit's factor coefficients may move from their start.
+_LOG_SPAN = 20.0
 
 
 def weighted_residuals(
@@ -68,11 +71,19 @@ def refine_stable(
 
     theta0 = np.concatenate([start[: m + 1], packed, extra])
     lower = np.full(theta0.size, -np.inf)
+    upper = np.full(theta0.size, np.inf)
+    # the factors' log-coefficients within e^+-_LOG_SPAN of the start: far wider than any fit moves a
+    # mode, and exp() stays finite (unbounded, a diverging step overflowed math.exp)
+    logs = slice(m + 1, m + 1 + len(packed))
+    lower[logs], upper[logs] = theta0[logs] - _LOG_SPAN, theta0[logs] + _LOG_SPAN
     if coulomb:
         lower[-1] = 0.0
         theta0[-1] = max(theta0[-1], 0.0)
-    result = least_squares(residuals, theta0, bounds=(lower, np.full(theta0.size, np.inf)), x_scale="jac",
-                           xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000 * theta0.size, method="trf")  # fmt: skip
+    try:
+        result = least_squares(residuals, theta0, bounds=(lower, upper), x_scale="jac", xtol=1e-12, ftol=1e-12,
+                               gtol=1e-12, max_nfev=2000 * theta0.size, method="trf")  # fmt: skip
+    except (ValueError, OverflowError, FloatingPointError) as error:
+        raise FitError(f"the stable nonlinear least squares failed: {type(error).__name__}: {error}") from None
     full = polynomial(result.x)
     # report the Jacobian in the polynomial coefficients, as for the other fits
     step = 1e-7 * np.maximum(1.0, np.abs(full))
@@ -99,5 +110,5 @@ def refine(
             weighted_residuals, start, args=(x, h, weight, amplitude, m, coulomb), bounds=(lower, upper),
             x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_nfev or 2000 * start.size, method="trf",
         )  # fmt: skip
-    except ValueError as error:
-        raise FitError(f"the nonlinear least squares failed: {error}") from None
+    except (ValueError, OverflowError, FloatingPointError) as error:
+        raise FitError(f"the nonlinear least squares failed: {type(error).__name__}: {error}") from None

@@ -61,6 +61,27 @@ def test_quick_protocol_on_a_back_axis_meets_the_aim_and_needs_no_truth(tmp_path
     assert all(f.stat().st_size > 10_000 for f in files)
 
 
+def test_a_stable_refinement_that_diverged_meets_the_aim(tmp_path):
+    """Seed 4's axis 5 through its quick calibration's conversion (as examples/identify.py runs it):
+    the stable refinement's factor coefficients (x^2 + e^p x + e^q) ran away and math.exp
+    overflowed (an OverflowError escaped the library); bounded to e^20 of their start, the fit
+    converges and meets the aim."""
+    from obr_pin.identification import CALIBRATION_LAYOUT
+    from obr_pin.identification.chain import calibrate
+    from obr_pin.sim import nominal
+
+    params = as_built(seed=4)
+    calibration, _ = calibrate(
+        Plant(params, seed=4, layout=CALIBRATION_LAYOUT), nominal=nominal(), quick=True, out_dir=tmp_path / "cal"
+    )
+    models, _ = identify_frf(
+        functools.partial(Plant, params, substeps=4), calibration.conversion, quick=True, axes=(5,),
+        out_dir=tmp_path / "recordings", scheduler="serial", progress=False, nominal_parameters=nominal(),
+    )  # fmt: skip
+    grade = grade_frf(models, params, models[5].recordings)
+    assert grade["frf_freq_rel_err_max"] <= AIM, grade
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [11, 12, 13])
 def test_quick_protocol_on_every_axis_meets_the_aim(tmp_path, seed):
