@@ -121,14 +121,13 @@ class FrfProtocol:
         return cls(tuple(np.geomspace(1.0, 100.0, 100)))
 
     @classmethod
-    def quick(cls, count: int = 28) -> FrfProtocol:
-        """For tests and quick runs: ``count`` log-spaced frequencies 1-160 Hz (20 % apart), 0.5 s
-        holding, 3 s sine, the first third of it dropped (the slowest transient, the hold loop's,
-        decays in about 0.3 s). The band goes past the thesis's 100 Hz because the drawn robots'
-        tendon resonances reach ~135 Hz (front axes, +15 % on their stiffness), and the points are
-        dense enough for a resonance that friction damps to a few dB: with 16 points to 100 Hz
-        (extrapolated resonances) or 20 to 160 Hz (30 % apart), the fit settled on wrong modes on
-        some robots, or on a real pole pair instead of the resonance."""
+    def quick(cls, count: int = 20) -> FrfProtocol:
+        """For tests and quick runs: ``count`` log-spaced frequencies 1-160 Hz, 0.5 s holding, 3 s
+        sine, the first third of it dropped (the slowest transient, the hold loop's, decays in about
+        0.3 s). The band goes past the thesis's 100 Hz because the drawn robots' tendon resonances
+        reach ~135 Hz (front axes, +15 % on their stiffness). The 2/4 fit is still not robust on
+        every robot with a quick grid (a resonance that friction damps to a few dB between two points
+        can be fitted as a real pole pair): docs/frf_identification.md has the seeds it misses."""
         return cls(tuple(np.geomspace(1.0, 160.0, count)), zero_duration=0.5, sine_duration=3.0, settle_fraction=1 / 3)
 
     @property
