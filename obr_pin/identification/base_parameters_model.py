@@ -54,10 +54,11 @@ class InertialPrior:
     def __post_init__(self) -> None:
         for name in ("mass", "com", "inertia", "rotor", "friction"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not number or not math.isfinite(value) or value <= 0:
                 raise InputError(f"InertialPrior.{name} must be a positive finite tolerance, not {value!r}")
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 20:
-            raise InputError(f"InertialPrior.samples must be an integer >= 20 (Monte Carlo draws), not {self.samples!r}")
+            raise InputError(f"InertialPrior.samples must be an integer >= 20 (draws), not {self.samples!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InputError(f"InertialPrior.seed must be a non-negative integer, not {self.seed!r}")
 

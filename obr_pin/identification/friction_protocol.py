@@ -76,7 +76,9 @@ class RampDesign:
             if not isinstance(values, tuple) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in values
             ):
-                raise InputError(f"RampDesign.{name} must be a tuple of positive finite motor speeds [rad/s], not {values!r}")
+                raise InputError(
+                    f"RampDesign.{name} must be a tuple of positive finite motor speeds [rad/s], not {values!r}"
+                )
         if not self.speeds:
             raise InputError("RampDesign.speeds must name at least one motor speed")
 

@@ -250,6 +250,6 @@ def test_a_broad_rotational_tolerance_draws_no_negative_inertia(design) -> None:
     """A tolerance of 60 % draws scales below zero (1 + 0.6 n, n < -1.7) in 400 draws: kept as
     scales' magnitudes, the prior's covariance is finite and positive semi-definite."""
     _, model, regressor, _ = design
-    mean, covariance = InertialPrior(inertia=0.6).parameter_covariance(regressor, model)
+    _, covariance = InertialPrior(inertia=0.6).parameter_covariance(regressor, model)
     assert np.all(np.isfinite(covariance))
     assert np.linalg.eigvalsh(covariance).min() > -1e-12 * np.abs(covariance).max()

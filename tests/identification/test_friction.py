@@ -138,7 +138,13 @@ def test_full_range_strokes_span_the_whole_safe_interval(ramps) -> None:
 
 @pytest.mark.parametrize(
     "options",
-    [{"speeds": ()}, {"speeds": (1.0, -2.0)}, {"full_range": (float("nan"),)}, {"full_range": [2.0]}, {"speeds": (True,)}],
+    [
+        {"speeds": ()},
+        {"speeds": (1.0, -2.0)},
+        {"full_range": (float("nan"),)},
+        {"full_range": [2.0]},
+        {"speeds": (True,)},
+    ],
 )
 def test_a_malformed_ramp_design_is_refused(options) -> None:
     with pytest.raises(InputError, match="RampDesign"):

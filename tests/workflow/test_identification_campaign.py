@@ -49,7 +49,7 @@ def test_the_aim_table_refuses_nothing_and_writes_strict_json_for_missing_figure
         aim_summary([], {"x": 1.0})
     with pytest.raises(InputError, match="no aims"):
         aim_summary([{"seed": 0, "x": 1.0}], {})
-    table, numbers = aim_summary([{"seed": 4, "x": math.nan}], {"x": 1.0, "y": 2.0}, failed=1)
+    _, numbers = aim_summary([{"seed": 4, "x": math.nan}], {"x": 1.0, "y": 2.0}, failed=1)
     assert numbers["x"]["seeds"] == 0 and numbers["y"]["max"] is None and numbers["failed"] == 1
     json.dumps(numbers, allow_nan=False)
 
