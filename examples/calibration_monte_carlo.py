@@ -17,22 +17,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
-from obr_pin.errors import InputError, ObrPinError
+from obr_pin.errors import ObrPinError
 from obr_pin.experiment.campaign import Task, run_tasks_collect
 from obr_pin.io import write_text_atomic
 from obr_pin.workflow.calibration_campaign import calibrate_seed, plot, summary
+from obr_pin.workflow.cli import add_campaign_arguments, campaign_seeds, report_failures
 
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=100, help="how many as-built robots")
-    parser.add_argument("--first-seed", type=int, default=0)
+    add_campaign_arguments(parser, seeds=100, out="out/calibration_monte_carlo")
     parser.add_argument("--full", action="store_true", help="the full protocol instead of the quick one")
-    parser.add_argument("--out", type=Path, default=Path("out/calibration_monte_carlo"))
-    parser.add_argument("--workers", type=int, default=None, help="local cluster workers (default: cores)")
-    parser.add_argument("--scheduler", default=None, help="a dask scheduler address instead of a local cluster")
     return parser.parse_args(argv)
 
 
@@ -40,8 +36,6 @@ def main(argv: list[str] | None = None) -> int:
     args = _arguments(argv)
     failed = 0
     try:
-        if args.seeds < 1 or args.first_seed < 0:
-            raise InputError(f"--seeds must be >= 1 and --first-seed >= 0, not {args.seeds}, {args.first_seed}")
         tasks = [
             Task(
                 f"seed{seed:04d}",
@@ -49,14 +43,12 @@ def main(argv: list[str] | None = None) -> int:
                 (seed,),
                 {"out_dir": str(args.out / f"seed{seed:04d}"), "quick": not args.full},
             )
-            for seed in range(args.first_seed, args.first_seed + args.seeds)
+            for seed in campaign_seeds(args.seeds, args.first_seed)
         ]
         results, errors = run_tasks_collect(
             tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers
         )
-        failed = len(errors)
-        for task_error in errors:
-            print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
+        failed = report_failures(errors)
         table, numbers = summary(results, failed=failed)
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)

@@ -29,30 +29,17 @@ from pathlib import Path
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.campaign import Task, run_tasks_collect
 from obr_pin.io import write_text_atomic
+from obr_pin.workflow.cli import add_campaign_arguments, axes_argument, campaign_seeds, report_failures
 from obr_pin.workflow.identification_campaign import identify_seed, plot, summary
-
-
-def _axes(text: str) -> tuple[int, ...]:
-    try:
-        axes = tuple(int(part) for part in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"axes must be comma-separated numbers 1-5, not {text!r}") from None
-    if not axes or any(a not in range(1, 6) for a in axes) or len(set(axes)) != len(axes):
-        raise argparse.ArgumentTypeError(f"axes must be distinct numbers 1-5, not {text!r}")
-    return axes
 
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=20, help="how many as-built robots")
-    parser.add_argument("--first-seed", type=int, default=0)
+    add_campaign_arguments(parser, seeds=20, out="out/identification_monte_carlo")
     parser.add_argument("--full", action="store_true", help="the full protocols instead of the quick ones")
-    parser.add_argument("--frf-axes", type=_axes, default=(1, 2, 3, 4, 5), help="FRF axes, e.g. 4 or 1,4")
+    parser.add_argument("--frf-axes", type=axes_argument, default=(1, 2, 3, 4, 5), help="FRF axes, e.g. 4 or 1,4")
     parser.add_argument("--no-frf", action="store_true", help="skip the frequency responses")
     parser.add_argument("--calibrations", type=Path, default=None, help="a calibration campaign's --out to reuse")
-    parser.add_argument("--out", type=Path, default=Path("out/identification_monte_carlo"))
-    parser.add_argument("--workers", type=int, default=None, help="local cluster workers (default: cores)")
-    parser.add_argument("--scheduler", default=None, help="a dask scheduler address instead of a local cluster")
     return parser.parse_args(argv)
 
 
@@ -60,9 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _arguments(argv)
     failed = 0
     try:
-        if args.seeds < 1 or args.first_seed < 0:
-            raise InputError(f"--seeds must be >= 1 and --first-seed >= 0, not {args.seeds}, {args.first_seed}")
-        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        seeds = campaign_seeds(args.seeds, args.first_seed)
         if args.calibrations is not None:
             missing = [s for s in seeds if not (args.calibrations / f"seed{s:04d}" / "calibration.json").is_file()]
             if missing:
@@ -86,9 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         results, errors = run_tasks_collect(
             tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers
         )
-        failed = len(errors)
-        for task_error in errors:
-            print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
+        failed = report_failures(errors)
         table, numbers = summary(results, failed=failed)
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)

@@ -20,18 +20,9 @@ import sys
 import time
 
 from obr_pin.errors import InputError, ObrPinError
+from obr_pin.workflow.cli import axes_argument
 from obr_pin.workflow.identify import run_identification
 from obr_pin.workflow.identify_report import metric_table, prepare_outputs
-
-
-def _axes(text: str) -> tuple[int, ...]:
-    try:
-        axes = tuple(int(part) for part in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"axes must be comma-separated numbers 1-5, not {text!r}") from None
-    if not axes or any(a not in range(1, 6) for a in axes) or len(set(axes)) != len(axes):
-        raise argparse.ArgumentTypeError(f"axes must be distinct numbers 1-5, not {text!r}")
-    return axes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="folder of recordings, reports and plots (resumable)")
     parser.add_argument("--json", required=True, help="the summary JSON's path")
     parser.add_argument("--quick", action="store_true", help="the quick protocols (minutes, not hours)")
-    parser.add_argument("--frf-axes", type=_axes, default=(1, 2, 3, 4, 5), help="FRF axes, e.g. 4 or 1,4")
+    parser.add_argument("--frf-axes", type=axes_argument, default=(1, 2, 3, 4, 5), help="FRF axes, e.g. 4 or 1,4")
     parser.add_argument("--no-frf", action="store_true", help="skip the frequency responses")
     parser.add_argument("--workers", type=int, default=None, help="FRF local cluster processes")
     parser.add_argument(

@@ -24,6 +24,7 @@ import numpy as np
 
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.campaign import Task, run_tasks_collect
+from obr_pin.workflow.cli import add_campaign_arguments, campaign_seeds, report_failures
 from obr_pin.workflow.insertion import CONTROLLERS, run_seed
 
 #: Issue 12's aim for the best controller's 95th percentile [mm].
@@ -34,12 +35,8 @@ CALIBRATION_AIM_MM = 0.2
 
 def _arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=100, help="how many as-built robots")
-    parser.add_argument("--first-seed", type=int, default=0)
+    add_campaign_arguments(parser, seeds=100, out="out/monte_carlo")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
-    parser.add_argument("--out", type=Path, default=Path("out/monte_carlo"))
-    parser.add_argument("--workers", type=int, default=None, help="local cluster workers (default: cores)")
-    parser.add_argument("--scheduler", default=None, help="a dask scheduler address instead of a local cluster")
     parser.add_argument("--quick", action="store_true", help="2 seeds at most, quick protocols (tests)")
     parser.add_argument(
         "--identification",
@@ -124,13 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _arguments(argv)
     try:
         count = min(args.seeds, 2) if args.quick else args.seeds
-        if count < 1 or args.first_seed < 0:
-            raise InputError(f"--seeds must be >= 1 and --first-seed >= 0, not {args.seeds}, {args.first_seed}")
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
         unknown = [c for c in controllers if c not in CONTROLLERS]
         if unknown or not controllers:
             raise InputError(f"unknown controller(s) {unknown}; choose from {', '.join(CONTROLLERS)}")
-        seeds = range(args.first_seed, args.first_seed + count)
+        seeds = campaign_seeds(count, args.first_seed)
         tasks = [
             Task(
                 f"seed{seed:04d}",
@@ -149,9 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         reports, errors = run_tasks_collect(
             tasks, out_dir=args.out / "results", scheduler=args.scheduler, workers=args.workers
         )
-        failed = len(errors)
-        for task_error in errors:
-            print(f"{task_error.name}: {task_error.error_type}: {task_error.detail}", file=sys.stderr)
+        failed = report_failures(errors)
     except ObrPinError as error:
         print(f"{type(error).__name__}: {error}", file=sys.stderr)
         return 1

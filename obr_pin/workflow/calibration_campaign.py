@@ -25,17 +25,22 @@ from obr_pin.identification import CALIBRATION_LAYOUT
 from obr_pin.identification.chain import calibrate
 from obr_pin.sim import Plant, as_built, nominal
 from obr_pin.workflow.aim_table import aim_summary
+from obr_pin.workflow.identify_report import AIMS as REPORT_AIMS
 
 __all__ = ["AIMS", "GRADED_POSES", "calibrate_seed", "plot", "summary"]
 
-#: Issue 10's aims for the quick protocol, per graded figure (upper bounds, in the figure's unit).
+#: Issue 10's aims for the calibration (:data:`obr_pin.workflow.identify_report.AIMS`, upper bounds
+#: in each figure's unit).
 AIMS: Mapping[str, float] = {
-    "stage_transform_err_mm": 0.5,
-    "stage_transform_err_deg": 0.05,
-    "gear_ratio_rel_err_max": 0.003,
-    "limits_err_deg_max": 0.1,
-    "encoder_offset_err_deg_max": 0.1,
-    "calibrated_tip_rms_mm": 0.2,
+    name: REPORT_AIMS[name]
+    for name in (
+        "stage_transform_err_mm",
+        "stage_transform_err_deg",
+        "gear_ratio_rel_err_max",
+        "limits_err_deg_max",
+        "encoder_offset_err_deg_max",
+        "calibrated_tip_rms_mm",
+    )
 }
 #: Rest poses across the workspace the tip residual is graded on (as ``examples/identify.py``).
 GRADED_POSES = 40

@@ -26,23 +26,13 @@ from obr_pin.identification import Calibration
 from obr_pin.sim import as_built, nominal
 from obr_pin.workflow.aim_table import aim_summary
 from obr_pin.workflow.identify import grade_identification, identify, simulated_rigs
+from obr_pin.workflow.identify_report import AIMS as REPORT_AIMS
 
 __all__ = ["AIMS", "identify_seed", "plot", "summary"]
 
-#: Issue 10's aims for the quick protocols (upper bounds, in each figure's unit);
-#: ``heldout_identified_over_nominal`` is "base parameters better than nominal" as a ratio.
-AIMS: Mapping[str, float] = {
-    "stage_transform_err_mm": 0.5,
-    "stage_transform_err_deg": 0.05,
-    "gear_ratio_rel_err_max": 0.003,
-    "limits_err_deg_max": 0.1,
-    "encoder_offset_err_deg_max": 0.1,
-    "needle_offset_err_deg": 0.15,
-    "calibrated_tip_rms_mm": 0.2,
-    "frf_freq_rel_err_max": 0.03,
-    "friction_rms_rel_max": 0.10,
-    "heldout_identified_over_nominal": 1.0,
-}
+#: Issue 10's aims (:data:`obr_pin.workflow.identify_report.AIMS`, upper bounds in each figure's unit),
+#: with "base parameters better than nominal" as the ratio ``heldout_identified_over_nominal`` < 1.
+AIMS: Mapping[str, float] = {**REPORT_AIMS, "heldout_identified_over_nominal": 1.0}
 
 
 def identify_seed(
