@@ -52,7 +52,9 @@ class RampDesign:
             the constant part of an axis's gravity from friction's asymmetry only through the
             gravity torque's curvature over the angles the axis moves through
             (:mod:`obr_pin.identification.friction`), and the short slow strokes stay near the
-            interval's centre.
+            interval's centre. Chosen: the slowest of them gives the most samples at the range's
+            ends (quick 2 rad/s: ~6 s a direction on axis 3), a faster one a second speed there
+            (quick (2, 6), full (1, 3, 9)); the ramps' own speeds span 0.5-22 rad/s.
         acceleration: peak link acceleration of the speed-ups [rad/s^2].
         pause: rest between strokes [s].
         margins: the path's distance from the design limits.
