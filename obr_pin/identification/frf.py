@@ -7,7 +7,9 @@ segment and a settling share of the sine), keep the last whole number of periods
 
 by least squares to the input u and the output y (the one DFT bin at f, without leakage at a
 frequency that is not a multiple of the record's resolution, and with a slow drift taken out by
-the trend d). The phasors are X = b - j a (x = Re(X e^{jwt})) and H = Y / U.
+the trend d). The phasors are X = b - j a (x = Re(X e^{jwt})) and H = Y / U. An output that does not
+change over the analysed periods (a motor friction holds still: the same encoder count throughout)
+gives exactly H = 0, coherence 0, which the fit leaves out.
 
 The record is cut into blocks of whole periods; the spread of the blocks' H_m gives the standard
 error of H, and the blocks give the coherence gamma^2 = |sum Y_m U_m*|^2 / (sum |U_m|^2 sum |Y_m|^2)
@@ -133,6 +135,10 @@ def sine_dwell(
     used = round(periods * per_period)
     begin = times.size - used
     window = slice(begin, times.size)
+    # referred to the window's first sample: an output that does not change over the window (a motor
+    # held by friction, every encoder count the same) then fits to exactly Y = 0 instead of round-off
+    # (~1e-17 rad) whose blocks can look coherent by chance
+    outputs = outputs - outputs[begin]
     tw = times[window] - times[begin]
     omega = 2 * math.pi * frequency
     basis = np.column_stack([np.sin(omega * tw), np.cos(omega * tw), np.ones(used), tw - tw.mean()])

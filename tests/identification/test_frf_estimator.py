@@ -80,6 +80,22 @@ def test_noise_lowers_coherence_and_the_standard_error_covers_the_error():
     assert quiet.coherence > np.mean(coherences)
 
 
+def test_a_motor_that_does_not_move_gives_exactly_zero_and_no_coherence():
+    """A motor friction holds still reads one encoder count throughout the analysed periods: the
+    estimate is exactly H = 0 with coherence 0 (the fit leaves such points out), however the
+    count's angle rounds (a constant 0.1 rad offset was fitted to ~1e-17 rad of round-off, whose
+    blocks came out coherent by chance on simulated runs)."""
+    resolution = 2 * math.pi / 2000  # one count of the design encoder [rad]
+    t, u, _ = _record(1.3, 1.0, 4.0)
+    y = np.where(t < 0.4, np.round(0.01 * np.sin(t) / resolution), 37.0) * resolution  # moved, then held
+    estimate = sine_dwell(t, u, y, 1.3, start=1.0)
+    assert estimate.response == 0
+    assert estimate.coherence == 0
+    assert estimate.output_amplitude == 0
+    response = FrequencyResponse.from_estimates([estimate, sine_dwell(*_record(5.0, 2.0, 3.0), 5.0, start=0.5)], axis=1)
+    assert math.isinf(response.relative_error[0])
+
+
 def _zoh(frequency: float) -> complex:
     half = math.pi * frequency * PERIOD
     return np.exp(1j * half) * half / math.sin(half)
