@@ -264,7 +264,8 @@ def needle_tip_from_line(p_m: FloatArray, p_f: FloatArray, l_n: float) -> FloatA
     """
     p_m, p_f, l_n = finite_vector(p_m, 3, "p_m"), finite_vector(p_f, 3, "p_f"), _length(l_n, "l_n")
     span = p_f - p_m
-    l_d = float(np.sqrt(span @ span))
+    with np.errstate(over="ignore"):  # points ~1e154 m apart: inf, refused below
+        l_d = float(np.sqrt(span @ span))
     if not l_d > 0.0 or not np.isfinite(l_d):
         raise InputError("p_m and p_f coincide (or are too far apart): they define no needle line", argument="p_f")
     return _finite(p_m + (l_n / l_d) * span, "p_n")
@@ -283,7 +284,8 @@ def needle_tip(theta: FloatArray, geometry: StageGeometry, *, r_s: FloatArray | 
     p_f, p_b = stage_points(theta, geometry)
     if r_s is None:
         span = p_f - p_b
-        norm = float(np.sqrt(span @ span))
+        with np.errstate(over="ignore"):  # inf is refused by needle_tip_from_line's check
+            norm = float(np.sqrt(span @ span))
         if not norm > 0.0:
             raise InputError("the gimbal centres coincide: the needle line is not defined", argument="theta")
         r_s = span / norm
@@ -324,7 +326,8 @@ def front_stage_ik_as_printed(p_f: FloatArray, *, l_f: float, l_fg: float) -> tu
 
     It is exact only for theta_g = 45 deg (k_f = l_fg / sqrt 2 stands for l_fg sin(theta_g) and
     l_fg cos(theta_g) at once). Angles come out of atan2 unwrapped. Returns NaN when the point is
-    out of reach (|c_f| > 1), as the printed formula does; :func:`front_stage_ik` raises instead.
+    out of reach (|c_f| > 1, or the point at the base origin, where c_f divides by zero), as the printed
+    formula does; :func:`front_stage_ik` raises instead.
     """
     px, py = (np.float64(v) for v in _planar_point(p_f))  # numpy: overflow gives inf, then NaN, as printed
     l_f, l_fg = _length(l_f, "l_f"), _length(l_fg, "l_fg")
@@ -332,7 +335,7 @@ def front_stage_ik_as_printed(p_f: FloatArray, *, l_f: float, l_fg: float) -> tu
     m = l_f + k
     a = 2 * m * px - 2 * k * py
     b = 2 * k * px + 2 * m * py
-    with np.errstate(invalid="ignore", over="ignore"):
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         c = (px**2 + py**2 + 2 * m * k) / np.sqrt(a**2 + b**2)
         theta2 = np.arctan2(c, -np.sqrt(1 - c**2)) - np.arctan2(a, b)
         n1 = px * np.cos(theta2) + py * np.sin(theta2) - l_f - k
