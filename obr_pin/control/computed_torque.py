@@ -7,7 +7,18 @@ e = theta_ref - theta and e' = dtheta_ref - dtheta_f on the angles the motors re
 the belief's Pinocchio model (the closed chain in thesis coordinates, rotor inertias as armature:
 the inertia the motors see); F the belief's friction law (``DriveFriction.torque``, its smooth
 law) at the reference motor speed, motor side: feed-forward, not feedback, so a speed noise
-cannot chatter it. Without a friction law in the belief, F = 0. Eq. 49's error dynamics
+cannot chatter it. Without a friction law in the belief, F = 0.
+
+With ``friction_error_rate`` lambda > 0 (beyond eq. 48 as printed) F is evaluated at the DEMANDED
+speed instead, F((dtheta_ref + lambda e) / r) with e = target - theta the motor-reading error:
+at the slow speeds of an insertion a motor held by stiction sits inside the PD's band
+|e| < stiction / (r Kp) (up to ~0.4 deg of link on the front axes, which the tip sees), and eq. 48
+has no integral to leave it. The error term moves the friction law's sign ramp onto the error, so
+the compensation breaks the motor away within about a count
+(:data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE` gives the reason for its size). It is
+still the believed friction law, so it is bounded by the law's stiction; like the friction itself it
+is left out of the linear stability check (a bounded, sector-shaped term: its effect is assessed
+on the plant, ``tests/control/test_computed_torque.py``). Eq. 49's error dynamics
 Kp e + Kd e' + M e'' = 0 hold for the links only while the tendons are stiff against the loop;
 the tendons' modes (35-40 Hz on the back axes, 115-135 Hz on the others) and the one-period delay
 bound Kp and Kd
@@ -60,6 +71,9 @@ class ComputedTorque(BeliefController):
         check_stability: refuse gains unstable on the believed model at home.
         stretch: track the motor reading of the links at the reference (module docstring);
             needs a belief with a tendon stiffness.
+        friction_error_rate: lambda [1/s], a number or (5,) >= 0: the friction law at the demanded
+            speed dtheta_ref + lambda e (module docstring); 0 is eq. 48's feed-forward at the
+            reference speed.
 
     Raises:
         InputError: malformed gains or options.
@@ -81,6 +95,7 @@ class ComputedTorque(BeliefController):
         torque_limit: Literal["continuous", "peak"] = "continuous",
         check_stability: bool = True,
         stretch: bool = False,
+        friction_error_rate: float | npt.ArrayLike = 0.0,
     ) -> None:
         super().__init__(belief, period=check_period(period), torque_limit=torque_limit)
         if not isinstance(stretch, bool):
@@ -97,6 +112,7 @@ class ComputedTorque(BeliefController):
         if not isinstance(friction, bool):
             raise InputError(f"friction must be True or False, not {friction!r}")
         self.friction = belief.friction if friction else None
+        self.friction_error_rate = gain_vector(friction_error_rate, "friction_error_rate", "1/s")
         self._zero = np.zeros(5)
         self.reset()
         if check_stability:
@@ -135,11 +151,13 @@ class ComputedTorque(BeliefController):
             pass
         return theta_ref + self._stretch
 
-    def friction_feed_forward(self, dtheta_ref: FloatArray) -> FloatArray:
-        """F(dtheta_ref / r) (5,) [N m, motor side], zero without a friction law."""
+    def friction_feed_forward(self, dtheta_ref: FloatArray, error: FloatArray | None = None) -> FloatArray:
+        """F((dtheta_ref + lambda e) / r) (5,) [N m, motor side] for the reference rate [rad/s] and the
+        motor-reading error e [rad] (None: 0); zero without a friction law."""
         if self.friction is None:
             return self._zero
-        return friction_torque(self.friction, dtheta_ref / self.gear_ratio)
+        demanded = dtheta_ref if error is None else dtheta_ref + self.friction_error_rate * error
+        return friction_torque(self.friction, demanded / self.gear_ratio)
 
     def update(self, t: float, measurement: object, reference: object) -> FloatArray:
         """Motor torques (5,) [N m] for the measurement and reference at time t [s]."""
@@ -152,9 +170,9 @@ class ComputedTorque(BeliefController):
             tau = self.feed_forward(theta, rate, ddtheta_ref)
         else:
             tau = self.feed_forward(ref.theta, dtheta_ref, ddtheta_ref)
-        target = self.motor_target(ref.theta)
-        tau = tau + self.kp * (target - theta) + self.kd * (dtheta_ref - rate)
-        return self._limited(self.gear_ratio * tau + self.friction_feed_forward(dtheta_ref))
+        error = self.motor_target(ref.theta) - theta
+        tau = tau + self.kp * error + self.kd * (dtheta_ref - rate)
+        return self._limited(self.gear_ratio * tau + self.friction_feed_forward(dtheta_ref, error))
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest at ``theta``: PD on the filtered rate, plus dG/dtheta where

@@ -55,6 +55,7 @@ if TYPE_CHECKING:
     from obr_pin.experiment.protocol import Rig
 
 __all__ = [
+    "DEFAULT_FRICTION_ERROR_RATE",
     "DEFAULT_KD",
     "DEFAULT_KI",
     "DEFAULT_KP",
@@ -77,6 +78,15 @@ DEFAULT_KD = (0.15, 0.15, 0.9, 0.35, 0.35)
 DEFAULT_KI = (30.0, 30.0, 64.0, 100.0, 100.0)
 #: Rate filter cutoffs per axis [Hz] (None: the raw difference).
 DEFAULT_RATE_CUTOFF: tuple[float | None, ...] = (10.0, 10.0, 10.0, None, None)
+#: The friction compensation's error rate lambda [1/s] (:class:`~obr_pin.control.computed_torque.ComputedTorque`,
+#: :class:`~obr_pin.control.stretch_compensated.StretchCompensated`): the friction law is evaluated at the
+#: demanded motor speed (dtheta_ref + lambda e) / r instead of the reference's. The smooth law's sign
+#: ramp tanh(w / w_reg) (w_reg = 0.05 rad/s at the motor) then reaches 76 % of the stiction at a motor
+#: error of w_reg / lambda = 2.5 mrad, 0.8 count of the 2000-count encoders: a motor held by stiction
+#: inside the PD's dead band (stiction / (r Kp), up to ~0.4 deg of link on the front axes) gets the
+#: torque to break away once it is a count off. Much faster rates switch the compensation on a single
+#: count (the encoder's quantisation then chatters the command); much slower ones leave the band.
+DEFAULT_FRICTION_ERROR_RATE = 20.0
 
 #: The thesis's gain tables, as printed (unitless): Table 4 (PID + gravity), Table 6 (computed torque).
 THESIS_TABLES: Mapping[str, Mapping[str, tuple[float, ...]]] = {

@@ -9,13 +9,18 @@ they must be for the links to follow the reference:
     tau_t = M_l(theta_r) ddtheta_r + C(theta_r, dtheta_r) dtheta_r + G(theta_r)    [N m, link side]
     theta_m = theta_r + tau_t / k,   dtheta_m = dtheta_r + d(tau_t / k)/dt       (motor reading target)
     tau = Kp e + Ki sum(T e) + Kd (dtheta_m - dtheta_f) + tau_t + J_a ddtheta_r,   e = theta_m - theta
-    u = clip(r tau + F(dtheta_m / r), -u_max, u_max)                             [N m, motor side]
+    u = clip(r tau + F((dtheta_m + lambda e) / r), -u_max, u_max)                [N m, motor side]
 
 M_l the links' mass matrix (no rotor), J_a the rotor inertia reflected to the links (the belief's
 armature, which the motor accelerates but the tendon does not carry), everything evaluated on the
 REFERENCE (desired-state feed-forward: one model call per period, insensitive to encoder noise),
-d(tau_t / k)/dt by the difference over one period. k is the belief's identified tendon stiffness
-(or the nominal design estimate, with its ~30 % uncertainty, when the belief has none).
+d(tau_t / k)/dt by the difference over one period. F is the belief's friction law at the demanded
+speed, lambda e [rad/s] added to the target's rate (as in
+:class:`~obr_pin.control.computed_torque.ComputedTorque`'s ``friction_error_rate``; default
+:data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE`): the compensation breaks a stuck motor
+away within about a count instead of waiting for the integral to wind up through the stiction.
+k is the belief's identified tendon stiffness (or the nominal design estimate, with its ~30 %
+uncertainty, when the belief has none).
 
 The integral (the PID's gains, :data:`~obr_pin.control.gains.DEFAULT_KI`, anti-windup by
 conditional integration) takes out what the feed-forward misses at the slow speeds of an
@@ -44,7 +49,13 @@ from obr_pin.control._common import (
 )
 from obr_pin.control.base import BeliefController
 from obr_pin.control.belief import Belief
-from obr_pin.control.gains import DEFAULT_KD, DEFAULT_KI, DEFAULT_KP, DEFAULT_RATE_CUTOFF
+from obr_pin.control.gains import (
+    DEFAULT_FRICTION_ERROR_RATE,
+    DEFAULT_KD,
+    DEFAULT_KI,
+    DEFAULT_KP,
+    DEFAULT_RATE_CUTOFF,
+)
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.sim.parameters import nominal
 from obr_pin.validation import finite_vector
@@ -67,6 +78,8 @@ class StretchCompensated(BeliefController):
         period: the control period [s].
         rate_cutoff: the rate filter's cutoff [Hz], a number or five (None: the raw difference).
         friction: feed the belief's friction law forward (if it has one).
+        friction_error_rate: lambda [1/s], a number or (5,) >= 0: the friction law at the target's
+            rate plus lambda times the error (0: at the target's rate).
         torque_limit: clip against the amplifiers' ``"continuous"`` or ``"peak"`` torque.
         check_stability: refuse gains unstable on the believed model at home.
 
@@ -91,6 +104,7 @@ class StretchCompensated(BeliefController):
         period: float = 1e-3,
         rate_cutoff: float | Sequence[float | None] | None = DEFAULT_RATE_CUTOFF,
         friction: bool = True,
+        friction_error_rate: float | npt.ArrayLike = DEFAULT_FRICTION_ERROR_RATE,
         torque_limit: Literal["continuous", "peak"] = "continuous",
         check_stability: bool = True,
     ) -> None:
@@ -102,6 +116,7 @@ class StretchCompensated(BeliefController):
         if not isinstance(friction, bool):
             raise InputError(f"friction must be True or False, not {friction!r}")
         self.friction = belief.friction if friction else None
+        self.friction_error_rate = gain_vector(friction_error_rate, "friction_error_rate", "1/s")
         if belief.tendon_stiffness is not None:
             self.stiffness, self.stiffness_source = belief.tendon_stiffness.copy(), "belief"
         else:
@@ -155,9 +170,8 @@ class StretchCompensated(BeliefController):
         self.integral += self.period * error
         feedback = self.kp * error + self.kd * (target_rate - rate)
         tau = feedback + self.ki * self.integral + tendon + self.armature * ddtheta_ref
-        friction = (
-            self._zero if self.friction is None else friction_torque(self.friction, target_rate / self.gear_ratio)
-        )
+        demanded = target_rate + self.friction_error_rate * error
+        friction = self._zero if self.friction is None else friction_torque(self.friction, demanded / self.gear_ratio)
         command = self.gear_ratio * tau + friction
         winding = (np.abs(command) > self.torque_limit) & (np.sign(command) == np.sign(error))
         if np.any(winding & (self.ki > 0.0)):

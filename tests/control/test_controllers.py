@@ -119,7 +119,8 @@ def test_stretch_compensated_law(belief) -> None:
     target = reference.theta + tendon / k
     # first sample: no measured rate, no stretch rate, one period of integral
     tau = kp * (target - theta) + ki * 1e-3 * (target - theta) + kd * reference.dtheta + full
-    expected = belief.gear_ratio * tau + belief.friction.torque(reference.dtheta / belief.gear_ratio)
+    demanded = reference.dtheta + controller.friction_error_rate * (target - theta)  # the default lambda
+    expected = belief.gear_ratio * tau + belief.friction.torque(demanded / belief.gear_ratio)
     np.testing.assert_allclose(u, expected, rtol=1e-9, atol=1e-12)
     # at rest the settle reading is the link angle plus the gravity stretch
     np.testing.assert_allclose(controller.settle_reading(home), home + belief.gravity_torque(home) / k, rtol=1e-12)
@@ -178,6 +179,36 @@ def test_bad_inputs_raise_typed_errors(belief, cls) -> None:
         controller.update(0.005, m(home), reference)
     controller.reset()
     controller.update(0.005, m(home), reference)  # after a reset any start time is fine
+
+
+@pytest.mark.parametrize("cls", [ComputedTorque, StretchCompensated])
+def test_friction_at_the_demanded_speed(belief, cls) -> None:
+    """friction_error_rate lambda: the friction law at (dtheta_target + lambda e) / r instead of
+    dtheta_target / r, everything else unchanged; lambda 0 is the law at the target's rate."""
+    home = belief.robot.home
+    reference = Reference(home + 1e-3, np.array([0.0, 0.0, 0.02, -0.05, 0.03]), np.zeros(5))
+    rate = np.array([20.0, 0.0, 5.0, 40.0, 80.0])
+    options = {"rate_cutoff": None, "check_stability": False}
+    if cls is ComputedTorque:
+        options["stretch"] = True
+    fast, plain = cls(belief, friction_error_rate=rate, **options), cls(belief, friction_error_rate=0.0, **options)
+    theta = home + np.array([2e-4, -1e-4, 0.0, 3e-4, -5e-4])
+    difference = fast.update(0.0, m(theta), reference) - plain.update(0.0, m(theta), reference)
+    if cls is ComputedTorque:
+        target = fast.motor_target(reference.theta)
+    else:  # the first sample: the target's rate is the reference's
+        target = (
+            reference.theta + fast.tendon_torque(reference.theta, reference.dtheta, reference.ddtheta) / fast.stiffness
+        )
+    error = target - theta
+    speed = reference.dtheta / belief.gear_ratio
+    expected = belief.friction.torque(speed + rate * error / belief.gear_ratio) - belief.friction.torque(speed)
+    # the same law on the same speeds; the torques differ to rounding
+    np.testing.assert_allclose(difference, expected, rtol=1e-9, atol=1e-15)
+    assert difference[1] == 0.0 and np.all(np.abs(difference[[0, 3, 4]]) > 1e-5)
+    for bad in (-1.0, np.nan, [1.0, 2.0], True, "20"):
+        with pytest.raises(InputError, match="friction_error_rate"):
+            cls(belief, friction_error_rate=bad, **options)  # type: ignore[arg-type]
 
 
 def test_held_gravity_where_the_model_cannot_close(belief) -> None:
