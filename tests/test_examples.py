@@ -60,30 +60,40 @@ def test_insert_needle_quick_report(insertion) -> None:
 
 def test_insert_needle_graded_claims(insertion) -> None:
     """Issue 12's claims on the TRUE tip, quick settings, seed 0: the stretch-compensated controller
-    is the best (the others leave the tendon stretch under gravity, ~1 mm at the tip, which the
-    encoders on the motors cannot see); computed torque beats PID + gravity here (at these quick
-    settings only: on the default path it does not, tests/test_insertion_workflow.py's strict xfail
-    says why); calibration matters (the
-    uncalibrated design model is off by the nominal kinematics' ~20 mm: at least 5x worse)."""
+    is the best; computed torque below the thesis's 0.678 mm and below PID + gravity (PID leaves
+    the tendon stretch under gravity, ~1 mm at the tip, which the encoders on the motors cannot
+    see); calibration matters (the uncalibrated design model is off by the nominal kinematics'
+    ~20 mm: at least 5x worse)."""
     grades = insertion[0]["controllers"]
     true_rms = {name: g["true_tip_rms_mm"] for name, g in grades.items()}
     assert min(true_rms, key=true_rms.get) == "stretch_compensated", true_rms
+    assert true_rms["computed_torque"] < 0.678, true_rms
     assert true_rms["computed_torque"] < true_rms["pid_gravity"], true_rms
     computed = grades["computed_torque"]
     assert computed["true_tip_rms_uncalibrated_mm"] > 5 * computed["true_tip_rms_mm"], computed
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 12 asks computed torque's true tip below the thesis's 0.678 mm; on this plant it is not "
-    "(~1.5-2 mm): eq. 48 has no integral, so the friction law's and the gravity model's residual torques "
-    "(~26 mN m on axis 1) over the highest stable Kp (5-10 N m/rad: tendon modes and the one-period delay) "
-    "hold ~0.3 deg on axis 1, and it tracks the MOTOR encoders, which the links lag by the tendon stretch "
-    "(~1 mm at the tip; ComputedTorque(stretch=True) takes that out and still reads ~1.9 mm on seed 0) "
-    "(reported, not loosened)",
-)
-def test_insert_needle_computed_torque_beats_the_thesis(insertion) -> None:
-    assert insertion[0]["controllers"]["computed_torque"]["true_tip_rms_mm"] < 0.678
+def test_computed_torque_ablation_quick(insertion) -> None:
+    """examples/computed_torque_ablation.py --quick on seed 0 in the main job's --out (it resumes
+    that job's calibration and identification): eq. 48 as printed stays above the thesis's
+    0.678 mm on the true tip, and so does each of the two changes alone (the tendon stretch in the
+    target leaves the friction band, the friction at the demanded speed leaves the ~1 mm stretch);
+    together they take it below, by a factor 3 at least against the printed form; the job's variant
+    is the job's computed torque run again, to rounding (same belief, same plant seed); the
+    identified gravity is skipped with the friction-only identification, and said so."""
+    _, _, out = insertion
+    output = run("examples/computed_torque_ablation.py", "--quick", "--out", str(out), "--json", str(out / "ab.json"))
+    assert "thesis Table 7" in output and "skipped" in output
+    (result,) = json.loads((out / "ab.json").read_text())["seeds"]
+    variants = {name: v["true_tip_rms_mm"] for name, v in result["variants"].items()}
+    assert result["skipped"] == ["identified_gravity"], result
+    for name in ("printed", "stretch", "friction_alone"):
+        assert variants[name] > 0.678, variants
+    together = variants["demanded_speed_friction"]
+    assert together < 0.678 and together < variants["printed"] / 3, variants
+    job = insertion[0]["controllers"]["computed_torque"]["true_tip_rms_mm"]
+    assert variants["demanded_speed_friction"] == pytest.approx(job, rel=1e-9), (variants, job)
+    assert (out / "computed_torque_ablation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def _main(*args: str) -> int:

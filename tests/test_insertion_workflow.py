@@ -27,9 +27,10 @@ def _report(seed: int) -> dict:
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_claims_on_drawn_robots(seed) -> None:
-    """Stretch compensation best (it takes the links' tendon stretch under gravity off, ~1 mm at
-    the tip, and its integral the friction band); every run free of crashes and saturation;
-    calibration worth at least 5x on the true tip (the nominal kinematics are ~20 mm off)."""
+    """Stretch compensation best (it takes the links' tendon stretch under gravity and in motion off,
+    and its integral with the friction law at the demanded speed the friction band); every run free
+    of crashes and saturation; calibration worth at least 5x on the true tip (the nominal kinematics
+    are ~20 mm off)."""
     report = _report(seed)
     grades = report["controllers"]
     true_rms = {name: g["true_tip_rms_mm"] for name, g in grades.items()}
@@ -50,26 +51,19 @@ def test_best_controller_aim(seed) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="computed torque (eq. 48) tracks the motor encoders; the links lag them by the tendon stretch "
-    "under gravity, ~1 mm at the tip, so its true tip stays above the thesis's 0.678 mm (reported)",
-)
 @pytest.mark.parametrize("seed", SEEDS)
 def test_computed_torque_below_the_thesis(seed) -> None:
+    """Issue 12: the job's computed torque (eq. 48 on the links through the calibrated tendon
+    stiffness, the friction law at the demanded speed) below the thesis's 0.678 mm on the true tip.
+    Eq. 48 as printed is not (1.8-2.2 mm on seeds 0, 1: ``examples/computed_torque_ablation.py``)."""
     assert _report(seed)["controllers"]["computed_torque"]["true_tip_rms_mm"] < 0.678
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 12 asks computed torque below PID + gravity on the true tip; at the default path it is not "
-    "on seeds 0-3 (1.75-2.43 against 1.36-1.93 mm): without an integral its steady error from the identified "
-    "friction's and the nominal-inertia gravity's errors stays (axis 1 ~0.3 deg), where PID's integral removes "
-    "it (reported, not loosened; at --quick's 20 deg/s joint moves on seed 0 the order holds)",
-)
 @pytest.mark.parametrize("seed", SEEDS)
 def test_computed_torque_below_pid_gravity(seed) -> None:
+    """Issue 12: computed torque below PID + gravity on the true tip (PID leaves the tendon stretch,
+    ~1 mm at the tip, which its encoders cannot see)."""
     grades = _report(seed)["controllers"]
     assert grades["computed_torque"]["true_tip_rms_mm"] < grades["pid_gravity"]["true_tip_rms_mm"]
 

@@ -54,6 +54,7 @@ from obr_pin.control import (
     pole_placement_from_models,
     run_insertion,
 )
+from obr_pin.control.gains import DEFAULT_FRICTION_ERROR_RATE
 from obr_pin.control.references import InsertionTarget, Trajectory, insertion_target, insertion_trajectory
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.protocol import Controller
@@ -159,13 +160,20 @@ def plan_path(belief: Belief, target: InsertionTarget, settings: PathSettings) -
 def build_controller(name: str, belief: Belief, trajectory: Trajectory, target: InsertionTarget) -> Controller:
     """The controller ``name`` on ``belief`` with its defaults: PID + gravity, computed torque and
     the stretch-compensated one (inside a :class:`SafetySupervisor` knowing the insertion) with the
-    gains of :mod:`obr_pin.control.gains`; pole placement on the belief's two-mass axis models, each
+    gains of :mod:`obr_pin.control.gains`. Computed torque is eq. 48 in the coordinates the encoders
+    give the links through the calibrated tendon stiffness (``stretch=True``) with the friction law at
+    the demanded speed (``friction_error_rate``
+    :data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE`): eq. 48's theta is the link angle
+    and its friction compensation the drive's, both of which the printed form leaves to the reader on
+    a tendon-driven robot whose motors stick (README, "Control and the insertion", the ablation);
+    pole placement on the belief's two-mass axis models, each
     axis at its lightest pose along the path, checked on the belief's coupled plant at those poses
     (the FRF-identified 2/4 models take minutes to identify: not part of this job)."""
     if name == "pid_gravity":
         return PIDGravity(belief)
     if name == "computed_torque":
-        return ComputedTorque(belief)
+        stretch = belief.tendon_stiffness is not None  # the design belief's tendons are rigid
+        return ComputedTorque(belief, stretch=stretch, friction_error_rate=DEFAULT_FRICTION_ERROR_RATE)
     if name == "stretch_compensated":
         return SafetySupervisor(StretchCompensated(belief), belief, target=target)
     if name == "pole_placement":
@@ -244,7 +252,7 @@ def run_job(
     identification: str | None = None,
     path: PathSettings | None = None,
     uncalibrated: Sequence[str] | None = None,
-    identified_gravity: bool = False,
+    identified_gravity: bool | None = None,
     log: Callable[[str], None] | None = None,
 ) -> InsertionJob:
     """Calibrate, identify, control and grade on ``as_built(seed)`` (module docstring).
@@ -263,8 +271,9 @@ def run_job(
         uncalibrated: the controllers also run on the design belief (``true_tip_rms_uncalibrated_mm``;
             None elsewhere); default every one, with ``quick`` computed torque alone (each doubles
             its controller's run time).
-        identified_gravity: feed the identified base-parameter model's gravity forward (with
-            ``identification="dynamics"``) instead of the calibrated model's.
+        identified_gravity: feed the identified base-parameter model's gravity forward (needs
+            ``identification="dynamics"``) instead of the calibrated model's (nominal inertias);
+            default: with ``"dynamics"``.
         log: called with a line per stage (default: the module logger).
 
     Returns:
@@ -283,6 +292,10 @@ def run_job(
     method = identification if identification is not None else ("friction" if quick else "dynamics")
     if method not in _IDENTIFICATION:
         raise InputError(f"identification must be one of {_IDENTIFICATION}, not {identification!r}")
+    if identified_gravity is None:
+        identified_gravity = method == "dynamics"
+    if not isinstance(identified_gravity, bool):
+        raise InputError(f"identified_gravity must be True, False or None, not {identified_gravity!r}")
     settings = path if path is not None else (PathSettings.quick() if quick else PathSettings())
     if uncalibrated is None:
         uncalibrated = ("computed_torque",) if quick else tuple(controllers)
