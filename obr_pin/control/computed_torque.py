@@ -1,24 +1,33 @@
 """Computed torque (thesis ch. VI.3, eq. 48, Table 6): PD plus the model's feed-forward.
 
     tau = Kp e + Kd e' + M(theta) ddtheta_ref + C(theta, dtheta_f) dtheta_f + G(theta)   [N m, link side]
-    u = clip(r tau + F(dtheta_ref / r), -u_max, u_max)                                    [N m, motor side]
+    u = clip(r tau + F((dtheta_ref + lambda e) / r), -u_max, u_max)                      [N m, motor side]
 
-e = theta_ref - theta and e' = dtheta_ref - dtheta_f on the angles the motors read; M, C, G from
-the belief's Pinocchio model (the closed chain in thesis coordinates, rotor inertias as armature:
-the inertia the motors see); F the belief's friction law (``DriveFriction.torque``, its smooth
-law) at the reference motor speed, motor side: feed-forward, not feedback, so a speed noise
-cannot chatter it. Without a friction law in the belief, F = 0.
+e = target - theta and e' = dtheta_ref - dtheta_f on the angles the motors read, in link radians
+(the encoder angle through the gear ratio r = link / motor); the target is theta_ref (eq. 48) or,
+with ``stretch``, the reading of the links at rest on it (below). M, C, G from the belief's
+Pinocchio model (the closed chain in thesis coordinates, rotor inertias as armature: the inertia
+the motors see); F the belief's friction law (``DriveFriction.torque``, its smooth law, which takes
+MOTOR speeds). Without a friction law in the belief, F = 0.
 
-With ``friction_error_rate`` lambda > 0 (beyond eq. 48 as printed) F is evaluated at the DEMANDED
-speed instead, F((dtheta_ref + lambda e) / r) with e = target - theta the motor-reading error:
-at the slow speeds of an insertion a motor held by stiction sits inside the PD's band
-|e| < stiction / (r Kp) (up to ~0.4 deg of link on the front axes, which the tip sees), and eq. 48
-has no integral to leave it. The error term moves the friction law's sign ramp onto the error, so
-the compensation breaks the motor away within about a count
-(:data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE` gives the reason for its size). It is
-still the believed friction law, so it is bounded by the law's stiction; like the friction itself it
-is left out of the linear stability check (a bounded, sector-shaped term: its effect is assessed
-on the plant, ``tests/control/test_computed_torque.py``). Eq. 49's error dynamics
+With ``friction_error_rate`` lambda = 0 (the default: eq. 48 as printed) F is evaluated at the
+reference speed: pure feed-forward, which no measurement noise can chatter. With lambda > 0
+(beyond eq. 48) it is evaluated at the DEMANDED speed dtheta_ref + lambda e: at the slow speeds of
+an insertion a motor held by stiction sits inside the PD's band |e| < F_s / (r Kp) of the drive's
+stiction F_s, which the tip sees, and eq. 48 has no integral to leave it. The error term moves the
+friction law's sign ramp tanh(w / w_reg) onto the error: the compensation is on once lambda |e| / r
+passes the belief's w_reg, within a count of the encoders at
+:data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE` (which gives the reason for its size).
+That makes it FEEDBACK on the quantised reading, as steep as a relay within that count: its
+torque is bounded by the law's largest value over speed (F_c + F_v w_sat where viscous friction
+saturates, F_s near zero speed), and it is not in the linear stability check
+(:meth:`linear_feedback`), where a relay has no gain to linearise. It does not hunt on the plant as
+long as the true friction absorbs it: a motor that the compensation pushes past the target meets
+its own stiction before the reversed compensation, so the loop rests, within two counts
+(``tests/control/test_controllers.py::test_holding_with_the_friction_law_at_the_demanded_speed``:
+the law exact and 60 % too strong). A law too WEAK loses the effect: the compensation at the
+demanded speed, past the law's Stribeck peak, then falls short of the stiction (with the law 30 %
+low the band shrinks by about a quarter). Eq. 49's error dynamics
 Kp e + Kd e' + M e'' = 0 hold for the links only while the tendons are stiff against the loop;
 the tendons' modes (35-40 Hz on the back axes, 115-135 Hz on the others) and the one-period delay
 bound Kp and Kd
@@ -72,8 +81,8 @@ class ComputedTorque(BeliefController):
         stretch: track the motor reading of the links at the reference (module docstring);
             needs a belief with a tendon stiffness.
         friction_error_rate: lambda [1/s], a number or (5,) >= 0: the friction law at the demanded
-            speed dtheta_ref + lambda e (module docstring); 0 is eq. 48's feed-forward at the
-            reference speed.
+            speed dtheta_ref + lambda e, e the error in link radians (module docstring); 0 is eq.
+            48's feed-forward at the reference speed.
 
     Raises:
         InputError: malformed gains or options.

@@ -80,12 +80,15 @@ DEFAULT_KI = (30.0, 30.0, 64.0, 100.0, 100.0)
 DEFAULT_RATE_CUTOFF: tuple[float | None, ...] = (10.0, 10.0, 10.0, None, None)
 #: The friction compensation's error rate lambda [1/s] (:class:`~obr_pin.control.computed_torque.ComputedTorque`,
 #: :class:`~obr_pin.control.stretch_compensated.StretchCompensated`): the friction law is evaluated at the
-#: demanded motor speed (dtheta_ref + lambda e) / r instead of the reference's. The smooth law's sign
-#: ramp tanh(w / w_reg) (w_reg = 0.05 rad/s at the motor) then reaches 76 % of the stiction at a motor
-#: error of w_reg / lambda = 2.5 mrad, 0.8 count of the 2000-count encoders: a motor held by stiction
-#: inside the PD's dead band (stiction / (r Kp), up to ~0.4 deg of link on the front axes) gets the
-#: torque to break away once it is a count off. Much faster rates switch the compensation on a single
-#: count (the encoder's quantisation then chatters the command); much slower ones leave the band.
+#: demanded motor speed (dtheta_ref + lambda e) / r instead of the reference's (e in link radians, so
+#: lambda e / r = lambda e_motor). The law's sign ramp tanh(w / w_reg) then reaches 76 % of the
+#: stiction at a motor error of w_reg / lambda: 2.5 mrad with the identified laws' w_reg = 0.05 rad/s,
+#: 0.8 count of the 2000-count encoders, so a motor that stiction holds inside the PD's band
+#: F_s / (r Kp) gets the torque to break away once it reads a count off (85 % of F_s). The ramp's
+#: width follows the belief's w_reg: a law with another regularisation speed moves it. The rate was
+#: chosen on the insertion path over drawn robots (issue 12's notes): 80/s switched fully on the
+#: count's step and chattered the front axes' commands several times more for a few hundredths of a
+#: mm of tip; at 20/s the band is gone (``examples/computed_torque_ablation.py`` measures what it buys).
 DEFAULT_FRICTION_ERROR_RATE = 20.0
 
 #: The thesis's gain tables, as printed (unitless): Table 4 (PID + gravity), Table 6 (computed torque).

@@ -19,6 +19,10 @@ speed, lambda e [rad/s] added to the target's rate (as in
 :class:`~obr_pin.control.computed_torque.ComputedTorque`'s ``friction_error_rate``; default
 :data:`~obr_pin.control.gains.DEFAULT_FRICTION_ERROR_RATE`): the compensation breaks a stuck motor
 away within about a count instead of waiting for the integral to wind up through the stiction.
+With the integral beside it, an axis at rest can keep a one-count limit cycle (the integral creeps
+to the breakaway, the compensation flips at the count: a count's step back and forth about once a
+second, the commanded torque stepping by ~1 mN m), where computed torque rests still; the needle tip
+does not see a count (about 0.01 deg of link).
 k is the belief's identified tendon stiffness (or the nominal design estimate, with its ~30 %
 uncertainty, when the belief has none).
 
@@ -79,7 +83,7 @@ class StretchCompensated(BeliefController):
         rate_cutoff: the rate filter's cutoff [Hz], a number or five (None: the raw difference).
         friction: feed the belief's friction law forward (if it has one).
         friction_error_rate: lambda [1/s], a number or (5,) >= 0: the friction law at the target's
-            rate plus lambda times the error (0: at the target's rate).
+            rate plus lambda times the error in link radians (0: at the target's rate).
         torque_limit: clip against the amplifiers' ``"continuous"`` or ``"peak"`` torque.
         check_stability: refuse gains unstable on the believed model at home.
 
@@ -181,7 +185,9 @@ class StretchCompensated(BeliefController):
         return self._limited(command)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """The law linearised at rest (the feed-forward is on the reference, so only the PI-D acts):
-        states (rate filter (10,), integral (5,))."""
+        """The law linearised at rest: the PI-D (the feed-forward is on the reference; the friction
+        law at the demanded speed is a bounded relay-like term left out, as in
+        :class:`~obr_pin.control.computed_torque.ComputedTorque`): states (rate filter (10,),
+        integral (5,))."""
         extra = np.zeros((5, 5))
         return pid_state_space(self.filter, self.gear_ratio, self.kp, self.ki, self.kd, extra)

@@ -7,6 +7,8 @@ the end-to-end with identified beliefs is the example's.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from control_helpers import joint_reference, short_insertion, truth_belief
@@ -209,6 +211,59 @@ def test_friction_at_the_demanded_speed(belief, cls) -> None:
     for bad in (-1.0, np.nan, [1.0, 2.0], True, "20"):
         with pytest.raises(InputError, match="friction_error_rate"):
             cls(belief, friction_error_rate=bad, **options)  # type: ignore[arg-type]
+
+
+def _move_then_hold(robot, hold: int = 2000):
+    """The first half of a 2 s joint move of every axis by 2-3 deg (1 s out), then ``hold`` periods
+    at rest on its end."""
+    from obr_pin.control.references import Trajectory
+
+    move = joint_reference(robot, np.array([2.0, -2.0, 2.0, 3.0, -3.0]), 2.0)
+    half = len(move.t) // 2
+
+    def held(values: np.ndarray, rest: np.ndarray | None = None) -> np.ndarray:
+        tail = np.repeat(values[half - 1 : half], hold, axis=0) if rest is None else rest
+        return np.concatenate([values[:half], tail])
+
+    zeros = np.zeros((hold, 5))
+    return Trajectory(
+        move.period, np.arange(half + hold) * move.period, held(move.theta), held(move.dtheta, zeros),
+        held(move.ddtheta, zeros), held(move.tip), held(move.direction), np.zeros(half + hold, dtype=np.int64),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_holding_with_the_friction_law_at_the_demanded_speed(seed) -> None:
+    """Computed torque (stretch) after a move, holding its end for 2 s on a drawn robot, belief =
+    truth but for the friction law's scale. At the demanded speed (lambda 20/s) every motor rests
+    within 2 counts of the target, with the law exact and with it 60 % too strong, and no count
+    changes over the last second (no hunting: a motor the compensation pushes past the target
+    meets its own stiction first). Not within one: a count off, the demanded speed lambda e is
+    already past the law's Stribeck peak, so the compensation and the PD fall just short of the
+    stiction until about 1.5 counts. At the reference speed (lambda 0) the 60 % too strong law
+    pushes the motors past the target as the move ends and stiction holds them inside the PD's
+    band F_s / (r Kp): 5 counts or more off on some axis."""
+    params = as_built(seed=seed)
+    exact = truth_belief(params)
+    for scale, rate in ((1.6, 0.0), (1.0, 20.0), (1.6, 20.0)):
+        law = exact.friction
+        assert law is not None
+        scaled = dataclasses.replace(
+            law, coulomb=scale * law.coulomb, stiction=scale * law.stiction, viscous=scale * law.viscous
+        )
+        belief = dataclasses.replace(exact, friction=scaled)
+        controller = ComputedTorque(belief, stretch=True, friction_error_rate=rate)
+        path = _move_then_hold(belief.robot)
+        recording, metrics = run_insertion(Plant(params, seed=seed), controller, path, belief=belief, name="hold")
+        assert metrics["saturated_fraction"] == 0.0
+        target = recording.conversion.counts(controller.motor_target(path.theta[-1]))
+        off = np.abs(target - recording.counts[-1])
+        if rate == 0.0:
+            assert np.max(off) >= 5.0, (scale, off)
+        else:
+            last = recording.counts[-1000:]
+            assert np.all(off < 2.0), (scale, off)
+            assert np.all(last.max(axis=0) == last.min(axis=0)), (scale, last.max(axis=0) - last.min(axis=0))
 
 
 def test_held_gravity_where_the_model_cannot_close(belief) -> None:
