@@ -162,7 +162,7 @@ class ComputedTorque(BeliefController):
 
     def friction_feed_forward(self, dtheta_ref: FloatArray, error: FloatArray | None = None) -> FloatArray:
         """F((dtheta_ref + lambda e) / r) (5,) [N m, motor side] for the reference rate [rad/s] and the
-        motor-reading error e [rad] (None: 0); zero without a friction law."""
+        motor-reading error e [rad, link side] (None: 0); zero without a friction law."""
         if self.friction is None:
             return self._zero
         demanded = dtheta_ref if error is None else dtheta_ref + self.friction_error_rate * error
