@@ -1,8 +1,8 @@
 """The error budget of the best controller (obr_pin.workflow.error_budget), graded on the true tip.
 
 With the belief a perfect identification gives, the stretch-compensated controller's true tip error
-is the friction band's: stick-slip of the drives inside stiction / (r Kp) while the integral winds.
-The tests pin that reading and the 2 kHz recommendation, on several seeds.
+is mostly friction's: the stick-slip of the drives that the friction law at the demanded speed
+leaves. The tests pin that reading and that a 2 kHz loop with doubled gains does no worse.
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ def _check(result: dict) -> None:
     for name, run in runs.items():
         assert not run["crashed"] and run["saturated_fraction"] == 0.0, name
     base = runs["baseline"]["true_tip_rms_mm"]
-    # friction carries most of the mean-square error: without it the tip error falls by an order of
-    # magnitude (measured 0.02 of 0.22 mm on seed 0); 0.8: what is left is tracking of the path's
-    # accelerations and the tendons' dynamic stretch, a tenth of the friction band's size
+    # friction carries most of the mean-square error: without it the tip error falls several-fold
+    # (README, "What bounds the needle tip"); 0.8: what is left is tracking of the path's
+    # accelerations and the tendons' dynamic stretch, smaller than the friction's share
     assert result["shares_mm"]["friction"] > 0.8 * base, result["shares_mm"]
     # the 2 kHz loop with doubled gains narrows the friction band (1 / Kp): below the baseline
     assert runs["2khz_kp_x2"]["true_tip_rms_mm"] < base, runs
