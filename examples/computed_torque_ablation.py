@@ -20,21 +20,12 @@ from typing import Any
 
 import numpy as np
 
-from obr_pin.errors import InputError, ObrPinError
+from obr_pin.errors import ObrPinError
 from obr_pin.io import check_writable, write_text_atomic
 from obr_pin.workflow.ablation import VARIANTS, computed_torque_ablation
+from obr_pin.workflow.cli import seed_list
 
 THESIS_COMPUTED_TORQUE_MM = 0.678  # thesis Table 7, needle tip RMS
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise InputError(f"--seeds must be integers separated by commas, not {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise InputError(f"--seeds must be integers >= 0, not {text!r}")
-    return seeds
 
 
 def _table(results: list[dict[str, Any]]) -> str:
@@ -83,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     started = time.perf_counter()
     try:
-        seeds = _seeds(args.seeds)
+        seeds = seed_list(args.seeds)
         if args.json is not None:
             check_writable(args.json)
         results = []

@@ -20,19 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from obr_pin.errors import InputError, ObrPinError
+from obr_pin.errors import ObrPinError
 from obr_pin.io import check_writable, write_text_atomic
+from obr_pin.workflow.cli import seed_list
 from obr_pin.workflow.error_budget import VARIANTS, error_budget, variants_named
-
-
-def _seeds(text: str) -> list[int]:
-    try:
-        seeds = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise InputError(f"--seeds must be integers separated by commas, not {text!r}") from None
-    if not seeds or any(s < 0 for s in seeds):
-        raise InputError(f"--seeds must be integers >= 0, not {text!r}")
-    return seeds
 
 
 def _table(results: list[dict[str, Any]]) -> str:
@@ -81,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     args = parser.parse_args(argv)
     try:
-        seeds = _seeds(args.seeds)
+        seeds = seed_list(args.seeds)
         variants = variants_named([v for v in args.variants.split(",") if v.strip()])
         args.out.mkdir(parents=True, exist_ok=True)
         check_writable(args.out / "error_budget.png")

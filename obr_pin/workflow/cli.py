@@ -4,7 +4,8 @@ report of its failed tasks (the examples are thin command lines over :mod:`obr_p
 Contract: :func:`axes_argument` is an ``argparse`` type for "1,4"-style axis lists (distinct axes
 1-5); :func:`add_campaign_arguments` adds ``--seeds``, ``--first-seed``, ``--out``, ``--workers`` and
 ``--scheduler`` to a parser; :func:`campaign_seeds` checks them and returns the seeds;
-:func:`report_failures` prints each failed task's name, error type and message to stderr.
+:func:`report_failures` prints each failed task's name, error type and message to stderr;
+:func:`seed_list` reads a "0,1,2"-style ``--seeds`` list.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from obr_pin.errors import InputError, TaskError
 
-__all__ = ["add_campaign_arguments", "axes_argument", "campaign_seeds", "report_failures"]
+__all__ = ["add_campaign_arguments", "axes_argument", "campaign_seeds", "report_failures", "seed_list"]
 
 
 def axes_argument(text: str) -> tuple[int, ...]:
@@ -48,6 +49,21 @@ def campaign_seeds(count: int, first: int) -> range:
     if count < 1 or first < 0:
         raise InputError(f"--seeds must be >= 1 and --first-seed >= 0, not {count}, {first}")
     return range(first, first + count)
+
+
+def seed_list(text: str) -> list[int]:
+    """``"0,1"`` -> [0, 1]: as-built seeds >= 0, comma-separated.
+
+    Raises:
+        InputError: not integers, none, or a negative one.
+    """
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise InputError(f"--seeds must be integers separated by commas, not {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise InputError(f"--seeds must be integers >= 0, not {text!r}")
+    return seeds
 
 
 def report_failures(errors: Sequence[TaskError]) -> int:
