@@ -9,10 +9,10 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import numba
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.control._kernels import friction_law, rate_step
 from obr_pin.errors import InputError
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.robot import Robot
@@ -88,20 +88,25 @@ class RateFilter:
             )
         self.cutoff = np.where(raw, np.nan, values)
         self.blend = np.where(raw, 1.0, period / (1.0 / (2.0 * math.pi * values) + period))
-        self._raw = bool(np.all(self.blend == 1.0))
         self.reset()
 
     def reset(self) -> None:
-        self._previous: FloatArray | None = None
+        self._previous = np.zeros(5)
+        self._started = False
         self.rate = np.zeros(5)
 
     def update(self, theta: FloatArray) -> FloatArray:
-        """The rate (5,) [rad/s] after the sample ``theta`` (5,) [rad]."""
-        if self._previous is not None:
-            difference = (theta - self._previous) / self.period
-            self.rate = difference if self._raw else self.rate + self.blend * (difference - self.rate)
-        self._previous = theta.copy()
-        return self.rate
+        """The rate (5,) [rad/s] after the sample ``theta`` (5,) float64 [rad] (a fresh array: an
+        earlier rate a caller holds is not changed)."""
+        rate = np.empty(5)
+        if self._started:
+            rate_step(theta, self._previous, self.rate, self.blend, self.period, rate)
+        else:
+            rate[:] = 0.0
+            self._previous[:] = theta
+            self._started = True
+        self.rate = rate
+        return rate
 
     def state_space(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(A, B, C, D) of the filter: state (y_{k-1}, rate_{k-1}) (10,), input y_k (5,), output rate_k."""
@@ -162,18 +167,5 @@ def friction_torque(friction: DriveFriction, speed: FloatArray) -> FloatArray:
     """``friction.torque(speed)`` (5,) [N m, motor side] for motor speeds (5,) [rad/s], compiled (the
     numpy law costs ~10 us a call, a fifth of a computed-torque period's budget)."""
     out = np.empty(5)
-    _friction_torque(friction.packed, friction.regularisation_speed, speed, out)
+    friction_law(friction.packed, friction.regularisation_speed, speed, out)
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _friction_torque(packed: FloatArray, regularisation: float, speed: FloatArray, out: FloatArray) -> None:
-    """DriveFriction's smooth law on its packed (5, 8) table (columns coulomb+-, stiction+-,
-    viscous+-, stribeck speed, saturation speed)."""
-    for i in range(5):
-        w = speed[i]
-        side = 1 if w < 0.0 else 0
-        coulomb = packed[i, side]
-        static = coulomb + (packed[i, 2 + side] - coulomb) * math.exp(-((w / packed[i, 6]) ** 2))
-        saturation = packed[i, 7]
-        out[i] = math.tanh(w / regularisation) * static + packed[i, 4 + side] * saturation * math.tanh(w / saturation)

@@ -16,6 +16,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.control._kernels import clip_mask
 from obr_pin.control.belief import Belief
 from obr_pin.control.stability import StabilityMargins, require_stable, stability_margins
 from obr_pin.errors import InputError, ObrPinError
@@ -105,8 +106,8 @@ class BeliefController:
         return self._last_gravity
 
     def _limited(self, command: FloatArray) -> FloatArray:
-        clipped = np.abs(command) > self.torque_limit
-        if np.any(clipped):
+        clipped = np.empty(5, dtype=bool)
+        if clip_mask(command, self.torque_limit, clipped):
             self.saturated_ticks += 1
             for axis in np.flatnonzero(clipped & ~self._clipped).tolist():
                 detail = f"command clipped to {self.torque_limit[axis] * 1e3:.1f} mN m"

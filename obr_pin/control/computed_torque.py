@@ -52,11 +52,13 @@ import numpy as np
 import numpy.typing as npt
 
 from obr_pin.control._common import RateFilter, check_period, checked_inputs, dynamics, friction_torque, gain_vector
+from obr_pin.control._kernels import computed_torque_command
 from obr_pin.control.base import BeliefController
 from obr_pin.control.belief import Belief
 from obr_pin.control.gains import DEFAULT_KD, DEFAULT_KP, DEFAULT_RATE_CUTOFF
 from obr_pin.control.stability import gravity_stiffness
 from obr_pin.errors import InputError, ObrPinError
+from obr_pin.validation import finite_vector
 
 __all__ = ["ComputedTorque"]
 
@@ -123,6 +125,7 @@ class ComputedTorque(BeliefController):
         self.friction = belief.friction if friction else None
         self.friction_error_rate = gain_vector(friction_error_rate, "friction_error_rate", "1/s")
         self._zero = np.zeros(5)
+        self._no_mass = np.zeros((5, 5))
         self.reset()
         if check_stability:
             self.check_stability()
@@ -132,20 +135,45 @@ class ComputedTorque(BeliefController):
         super().reset()
         self.filter.reset()
         self._feed_forward = np.zeros(5)
+        self._error = np.zeros(5)
         self._stretch = np.zeros(5)
 
     def feed_forward(self, theta: FloatArray, dtheta: FloatArray, ddtheta: FloatArray) -> FloatArray:
         """M(theta) ddtheta + C(theta, dtheta) dtheta + G(theta) (5,) [N m, link side] from the
         belief's model (its identified gravity where it has one); where the model cannot close the
         pose the last value is held (``gravity_failures`` counts the periods)."""
+        theta = finite_vector(theta, 5, "theta")
+        dtheta = finite_vector(dtheta, 5, "dtheta")
+        ddtheta = finite_vector(ddtheta, 5, "ddtheta")
+        self._law((theta, dtheta), ddtheta, theta, theta, self._zero, self._zero)
+        return self._feed_forward.copy()
+
+    def _law(
+        self,
+        at: tuple[FloatArray, FloatArray],
+        ddtheta: FloatArray,
+        target: FloatArray,
+        theta: FloatArray,
+        dtheta_ref: FloatArray,
+        rate: FloatArray,
+    ) -> FloatArray:
+        """r (feed-forward at ``at`` = (angles, rates) + Kp (target - theta) + Kd (dtheta_ref - rate))
+        (5,) [N m, motor side], the feed-forward left in ``self._feed_forward`` and the error
+        target - theta [rad] in ``self._error`` (one compiled call after the model's)."""
         try:
-            terms = dynamics(self.belief.robot, theta, dtheta)
+            terms = dynamics(self.belief.robot, *at)
         except ObrPinError:
-            self.gravity_at(theta)  # records the failure once, holds
-            return self._feed_forward
-        gravity = terms.G if self.belief.gravity is None else self.belief.gravity_torque(theta)
-        self._feed_forward = terms.M @ ddtheta + terms.h - terms.G + gravity
-        return self._feed_forward
+            self.gravity_at(at[0])  # records the failure once; the last feed-forward is held
+            mass, nonlinear, model_gravity, gravity = self._no_mass, self._feed_forward, self._zero, self._zero
+        else:
+            mass, nonlinear, model_gravity = terms.M, terms.h, terms.G
+            gravity = model_gravity if self.belief.gravity is None else self.belief.gravity_torque(at[0])
+        command = np.empty(5)
+        computed_torque_command(
+            mass, nonlinear, model_gravity, gravity, ddtheta, target, theta, dtheta_ref, rate, self.kp, self.kd,
+            self.gear_ratio, self._feed_forward, self._error, command,
+        )  # fmt: skip
+        return command
 
     def motor_target(self, theta_ref: FloatArray) -> FloatArray:
         """The angle [rad, as the motors read it] the PD drives the reading to: ``theta_ref``, or with
@@ -175,13 +203,11 @@ class ComputedTorque(BeliefController):
         rate = self.filter.update(theta)
         dtheta_ref = self._zero if ref.dtheta is None else ref.dtheta
         ddtheta_ref = self._zero if ref.ddtheta is None else ref.ddtheta
-        if self.dynamics_at == "measured":
-            tau = self.feed_forward(theta, rate, ddtheta_ref)
-        else:
-            tau = self.feed_forward(ref.theta, dtheta_ref, ddtheta_ref)
-        error = self.motor_target(ref.theta) - theta
-        tau = tau + self.kp * error + self.kd * (dtheta_ref - rate)
-        return self._limited(self.gear_ratio * tau + self.friction_feed_forward(dtheta_ref, error))
+        at = (theta, rate) if self.dynamics_at == "measured" else (ref.theta, dtheta_ref)
+        command = self._law(at, ddtheta_ref, self.motor_target(ref.theta), theta, dtheta_ref, rate)
+        if self.friction is not None:
+            command += self.friction_feed_forward(dtheta_ref, self._error)
+        return self._limited(command)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest at ``theta``: PD on the filtered rate, plus dG/dtheta where

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from obr_pin.control._common import RateFilter, check_period, checked_inputs, gain_vector, pid_state_space
+from obr_pin.control._kernels import pid_command
 from obr_pin.control.base import BeliefController
 from obr_pin.control.belief import Belief
 from obr_pin.control.gains import DEFAULT_KD, DEFAULT_KI, DEFAULT_KP, DEFAULT_RATE_CUTOFF
@@ -87,24 +88,19 @@ class PIDGravity(BeliefController):
         super().reset()
         self.filter.reset()
         self.integral = np.zeros(5)
+        self._zero = np.zeros(5)
 
     def update(self, t: float, measurement: object, reference: object) -> FloatArray:
         """Motor torques (5,) [N m] for the measurement and reference at time t [s]."""
         theta, ref = checked_inputs("PIDGravity", measurement, reference)
         self._tick(t)
         rate = self.filter.update(theta)
-        error = ref.theta - theta
-        error_rate = -rate if ref.dtheta is None else ref.dtheta - rate
-        previous = self.integral.copy()
-        self.integral += self.period * error
         gravity = self.gravity_at(theta if self.gravity == "measured" else ref.theta)
-        tau = self.kp * error + self.ki * self.integral + self.kd * error_rate + gravity
-        command = self.gear_ratio * tau
-        winding = (np.abs(command) > self.torque_limit) & (np.sign(command) == np.sign(error))
-        if np.any(winding):  # conditional integration: hold the integral where the drive is already at its limit
-            self.integral[winding] = previous[winding]
-            tau = self.kp * error + self.ki * self.integral + self.kd * error_rate + gravity
-            command = self.gear_ratio * tau
+        command = np.empty(5)
+        pid_command(
+            ref.theta, theta, self._zero if ref.dtheta is None else ref.dtheta, rate, gravity, self.kp, self.ki,
+            self.kd, self.gear_ratio, self.torque_limit, self.period, self.integral, command,
+        )  # fmt: skip
         return self._limited(command)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:

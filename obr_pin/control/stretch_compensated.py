@@ -47,10 +47,10 @@ from obr_pin.control._common import (
     check_period,
     checked_inputs,
     dynamics,
-    friction_torque,
     gain_vector,
     pid_state_space,
 )
+from obr_pin.control._kernels import stretch_compensated_command, tendon_torque
 from obr_pin.control.base import BeliefController
 from obr_pin.control.belief import Belief
 from obr_pin.control.gains import (
@@ -128,6 +128,7 @@ class StretchCompensated(BeliefController):
         robot = belief.robot
         self.armature = np.asarray(robot.params.armature, dtype=float) if robot.rotor_as_armature else np.zeros(5)
         self._zero = np.zeros(5)
+        self._no_friction = np.zeros((5, 8))
         self.reset()
         if check_stability:
             self.check_stability()
@@ -137,7 +138,8 @@ class StretchCompensated(BeliefController):
         super().reset()
         self.filter.reset()
         self.integral = np.zeros(5)
-        self._stretch: FloatArray | None = None
+        self._stretch = np.zeros(5)  # the last period's tendon stretch [rad]
+        self._has_stretch = False
         self._tendon = np.zeros(5)
 
     def settle_reading(self, theta: npt.ArrayLike) -> FloatArray:
@@ -154,8 +156,10 @@ class StretchCompensated(BeliefController):
             self.gravity_at(theta)  # records the failure once
             return self._tendon
         gravity = terms.G if self.belief.gravity is None else self.belief.gravity_torque(theta)
-        self._tendon = terms.M @ ddtheta - self.armature * ddtheta + terms.h - terms.G + gravity
-        return self._tendon
+        tendon = np.empty(5)
+        tendon_torque(terms.M, terms.h, terms.G, gravity, self.armature, ddtheta, tendon)
+        self._tendon = tendon
+        return tendon
 
     def update(self, t: float, measurement: object, reference: object) -> FloatArray:
         """Motor torques (5,) [N m] for the measurement and reference at time t [s]."""
@@ -165,23 +169,16 @@ class StretchCompensated(BeliefController):
         dtheta_ref = self._zero if ref.dtheta is None else ref.dtheta
         ddtheta_ref = self._zero if ref.ddtheta is None else ref.ddtheta
         tendon = self.tendon_torque(ref.theta, dtheta_ref, ddtheta_ref)
-        stretch = tendon / self.stiffness
-        stretch_rate = self._zero if self._stretch is None else (stretch - self._stretch) / self.period
-        self._stretch = stretch
-        target, target_rate = ref.theta + stretch, dtheta_ref + stretch_rate
-        error = target - theta
-        previous = self.integral.copy()
-        self.integral += self.period * error
-        feedback = self.kp * error + self.kd * (target_rate - rate)
-        tau = feedback + self.ki * self.integral + tendon + self.armature * ddtheta_ref
-        demanded = target_rate + self.friction_error_rate * error
-        friction = self._zero if self.friction is None else friction_torque(self.friction, demanded / self.gear_ratio)
-        command = self.gear_ratio * tau + friction
-        winding = (np.abs(command) > self.torque_limit) & (np.sign(command) == np.sign(error))
-        if np.any(winding & (self.ki > 0.0)):
-            self.integral[winding] = previous[winding]
-            command = self.gear_ratio * (feedback + self.ki * self.integral + tendon + self.armature * ddtheta_ref)
-            command = command + friction
+        command = np.empty(5)
+        friction = self.friction
+        stretch_compensated_command(
+            tendon, self.stiffness, self.armature, ref.theta, dtheta_ref, ddtheta_ref, theta, rate,
+            self.kp, self.ki, self.kd, self.friction_error_rate, self.gear_ratio, self.torque_limit, self.period,
+            self._stretch, self._has_stretch, self.integral,
+            self._no_friction if friction is None else friction.packed,
+            1.0 if friction is None else friction.regularisation_speed, friction is not None, command,
+        )  # fmt: skip
+        self._has_stretch = True
         return self._limited(command)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
