@@ -46,6 +46,8 @@ from dataclasses import replace
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.control._kernels import clip_mask
+from obr_pin.control._safety_kernels import encoder_screen, watch_screen
 from obr_pin.control.belief import Belief
 from obr_pin.control.references import PHASES, InsertionTarget, Trajectory
 from obr_pin.control.retraction import LEVER, PEAK_OVER_MEAN, Retraction
@@ -144,6 +146,8 @@ class SafetySupervisor:
         else:
             breakaway = _DESIGN_FRICTION_FACTOR * np.max(nominal().friction.coulomb, axis=1)
         self.breakaway = breakaway
+        self._resolution = belief.conversion.link_resolution  # [rad] a count, link side
+        self._zero, self._no_point = np.zeros(5), np.zeros(3)
         self.reset()
 
     # ------------------------------------------------------------------ before motion
@@ -208,10 +212,12 @@ class SafetySupervisor:
         self.controller.reset()
         self.stop: SafetyStop | None = None
         self._events: list[Event] = []
-        self._history: list[IntArray] = []
+        self._history = np.zeros((2, 5), dtype=np.int64)  # row 1 the last corrected counts, row 0 the one before
+        self._history_length = 0
         self._offset = np.zeros(5, dtype=np.int64)
         self._unchanged = np.zeros(5, dtype=np.int64)
         self._frozen: set[int] = set()
+        self._frozen_mask = np.zeros(5, dtype=bool)
         self._excluded: set[int] = set()
         self._frozen_hold = np.zeros(5)
         self._command = np.zeros(5)
@@ -250,13 +256,17 @@ class SafetySupervisor:
         if counts.shape != (5,) or counts.dtype.kind not in "iu":
             raise InputError(f"measurement.counts must be 5 integers, not {counts.dtype} {counts.shape}")
         counts = counts.astype(np.int64)
-        resolution = self.belief.conversion.link_resolution
-        self._check_encoders(t, counts)
+        if not encoder_screen(
+            counts, self._offset, self._history, self._history_length, self._command, self._hold, self.breakaway,
+            self.jump_counts, self._frozen_mask, self.frozen_ticks, self._unchanged,
+        ):  # fmt: skip
+            self._check_encoders(t, counts)  # something fires: the checks with their events
+        self._history_length = min(self._history_length + 1, 2)
         corrected = counts - self._offset
-        theta = theta - resolution * self._offset
+        theta = theta - self._resolution * self._offset
         if self.stop is None:
             self._refresh(reference.theta)
-            self._watch(t, theta, reference)
+            self._screened_watch(t, theta, reference)
         active = reference if self.stop is None else self._retraction_reference(t, theta)
         for axis in self._frozen:  # no sensor: the loop sees its reference and only feeds it forward
             theta[axis] = active.theta[axis]
@@ -264,12 +274,14 @@ class SafetySupervisor:
         command = finite_vector(command, 5, "the wrapped controller's command").copy()
         for axis in self._frozen:  # blind: hold it against gravity where it was last seen, friction brakes it
             command[axis] = self._frozen_hold[axis]
-        clipped = np.abs(command) > self.torque_limit
-        for axis in np.flatnonzero(clipped & ~self._clipped).tolist():
-            detail = f"the supervisor clipped the command to {self.torque_limit[axis] * 1e3:.1f} mN m"
-            self._events.append(Event(t, "saturation", detail, axis + 1, "controller"))
+        clipped = np.empty(5, dtype=bool)
+        if clip_mask(command, self.torque_limit, clipped):
+            for axis in np.flatnonzero(clipped & ~self._clipped).tolist():
+                detail = f"the supervisor clipped the command to {self.torque_limit[axis] * 1e3:.1f} mN m"
+                self._events.append(Event(t, "saturation", detail, axis + 1, "controller"))
+            command = np.clip(command, -self.torque_limit, self.torque_limit)
         self._clipped = clipped
-        self._command = np.clip(command, -self.torque_limit, self.torque_limit)
+        self._command = command
         self._ticks += 1
         return self._command
 
@@ -294,9 +306,10 @@ class SafetySupervisor:
         self._cache_at = self._ticks
 
     def _check_encoders(self, t: float, counts: IntArray) -> None:
-        history = self._history
-        if len(history) >= 2:
-            predicted = 2 * history[-1] - history[-2]
+        """The encoder checks with their events (the path :func:`encoder_screen` hands over)."""
+        history, length = self._history, self._history_length
+        if length >= 2:
+            predicted = 2 * history[1] - history[0]
             jump = counts - self._offset - predicted
             for axis in np.flatnonzero(np.abs(jump) > self.jump_counts).tolist():
                 self._offset[axis] += int(jump[axis])
@@ -306,13 +319,14 @@ class SafetySupervisor:
                     f"{int(self.jump_counts[axis])}); the jump is subtracted from its counts",
                 )  # fmt: skip
         corrected = counts - self._offset
-        if history:
-            same = corrected == history[-1]
+        if length:
+            same = corrected == history[1]
             pushing = np.abs(self._command - self._hold) > 1.3 * self.breakaway + 0.05 * np.abs(self._hold)
             self._unchanged = np.where(same & pushing, self._unchanged + 1, 0)
             for axis in np.flatnonzero(self._unchanged >= self.frozen_ticks).tolist():
                 if axis not in self._frozen:
                     self._frozen.add(axis)
+                    self._frozen_mask[axis] = True
                     self._frozen_hold[axis] = self._hold_at(self.belief.conversion.theta(corrected))[axis]
                     self._fire(
                         t, "stalled", axis,
@@ -320,9 +334,8 @@ class SafetySupervisor:
                         f"{self._unchanged[axis] * self.period * 1e3:.0f} ms under "
                         f"{abs(self._command[axis] - self._hold[axis]) * 1e3:.1f} mN m beyond its gravity hold",
                     )  # fmt: skip
-        history.append(corrected.copy())
-        if len(history) > 2:
-            history.pop(0)
+        history[0] = history[1]
+        history[1] = corrected
 
     def _hold_at(self, theta: FloatArray) -> FloatArray:
         """The motor torques that hold the links still at the readings ``theta`` (the cached hold
@@ -335,6 +348,24 @@ class SafetySupervisor:
     def _link_equivalent(self, theta: FloatArray) -> FloatArray:
         """Believed link angles of the readings: the readings less the (cached) stretch."""
         return theta - self._stretch
+
+    def _screened_watch(self, t: float, theta: FloatArray, reference: Reference) -> None:
+        """The tracking, depth and speed checks: compiled where nothing fires (the usual period),
+        else :meth:`_watch` with its events."""
+        target = self.target
+        quiet, size = watch_screen(
+            theta, self._stretch, reference.theta, self._jacobian, self.axis_error, self.tip_error,
+            target is not None, self._tip_cached, self._pose_cached,
+            self._no_point if target is None else target.entry, self._no_point if target is None else target.direction,
+            self.max_depth, reference.dtheta is not None,
+            self._zero if reference.dtheta is None else reference.dtheta, self.max_speed,
+        )  # fmt: skip
+        if not quiet:
+            self._watch(t, theta, reference)
+            return
+        self.tip_error_estimate = size
+        if size > self.max_tip_error_estimate:
+            self.max_tip_error_estimate = size
 
     def _watch(self, t: float, theta: FloatArray, reference: Reference) -> None:
         error = self._link_equivalent(theta) - reference.theta
