@@ -13,7 +13,7 @@ import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 from obr_pin.errors import ParameterError
@@ -170,8 +170,19 @@ def _check_physical(resolved: Mapping[str, str], specs: Mapping[str, ArgSpec]) -
 
 
 def expand(arguments: Mapping[str, str]) -> str:
-    """Expand the xacro file with fully resolved ``arguments`` to a URDF string."""
+    """Expand the xacro file with fully resolved ``arguments`` to a URDF string.
+
+    Expansions are remembered (the last 64 argument sets, keyed also by the file's modification
+    time): a plant, a belief and a design model of the same parameters expand once a process
+    (an expansion costs about a second of xacro's Python)."""
+    path = xacro_path()
+    return _expand(str(path), path.stat().st_mtime_ns, tuple(sorted((str(k), str(v)) for k, v in arguments.items())))
+
+
+@lru_cache(maxsize=64)
+def _expand(path: str, modified: int, arguments: tuple[tuple[str, str], ...]) -> str:
     import xacro  # imported here: it is slow to import and only needed to build a model
 
-    document = xacro.process_file(str(xacro_path()), mappings=dict(arguments))
+    del modified  # part of the cache key only
+    document = xacro.process_file(path, mappings=dict(arguments))
     return str(document.toprettyxml(indent="  "))

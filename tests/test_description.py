@@ -140,3 +140,13 @@ def test_parameters_are_read_only(robot: obr_pin.Robot) -> None:
         robot.params.gear_ratio[0] = 1.0
     with pytest.raises(TypeError):
         robot.params.arguments["l_f"] = "1.0"  # type: ignore[index]
+
+
+def test_expansions_are_remembered_per_argument_set() -> None:
+    """``expand`` remembers its result per argument set: the same arguments give the same text
+    without a new expansion, a changed argument its own text (the cache key holds every argument)."""
+    arguments = description.resolve_arguments({})
+    first = description.expand(arguments)
+    assert description.expand(dict(reversed(list(arguments.items())))) is first  # order does not matter
+    longer = description.resolve_arguments({"l_f": float(arguments["l_f"]) * 1.01})
+    assert description.expand(longer) != first
