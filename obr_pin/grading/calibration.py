@@ -30,7 +30,17 @@ from obr_pin.sampling import random_thetas
 from obr_pin.sim.parameters import PlantParameters, nominal
 from obr_pin.sim.plant import Plant
 
-__all__ = ["NEEDLE_MARGIN", "grade", "graded_poses", "tip_errors", "true_encoder_offsets"]
+__all__ = ["KINEMATIC_METRICS", "NEEDLE_MARGIN", "grade", "graded_poses", "tip_errors", "true_encoder_offsets"]
+
+#: The kinematic figures of :func:`grade` that issue 10 names (besides the needle's offset and the
+#: tip residual), in the reports' order.
+KINEMATIC_METRICS: tuple[str, ...] = (
+    "stage_transform_err_mm",
+    "stage_transform_err_deg",
+    "gear_ratio_rel_err_max",
+    "limits_err_deg_max",
+    "encoder_offset_err_deg_max",
+)
 
 FloatArray = npt.NDArray[np.float64]
 #: [m] the needle's slide through the front gimbal stays this far inside its travel (0 .. l_n) at a

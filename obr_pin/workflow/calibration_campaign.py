@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from obr_pin.grading.calibration import grade
+from obr_pin.grading.calibration import KINEMATIC_METRICS, grade
 from obr_pin.identification import CALIBRATION_LAYOUT
 from obr_pin.identification.chain import calibrate
 from obr_pin.sim import Plant, as_built, nominal
@@ -31,17 +31,7 @@ __all__ = ["AIMS", "GRADED_POSES", "calibrate_seed", "plot", "summary"]
 
 #: Issue 10's aims for the calibration (:data:`obr_pin.workflow.identify_report.AIMS`, upper bounds
 #: in each figure's unit).
-AIMS: Mapping[str, float] = {
-    name: REPORT_AIMS[name]
-    for name in (
-        "stage_transform_err_mm",
-        "stage_transform_err_deg",
-        "gear_ratio_rel_err_max",
-        "limits_err_deg_max",
-        "encoder_offset_err_deg_max",
-        "calibrated_tip_rms_mm",
-    )
-}
+AIMS: Mapping[str, float] = {name: REPORT_AIMS[name] for name in (*KINEMATIC_METRICS, "calibrated_tip_rms_mm")}
 #: Rest poses across the workspace the tip residual is graded on (as ``examples/identify.py``).
 GRADED_POSES = 40
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from obr_pin.errors import InputError
 from obr_pin.experiment import Recording, Rig
-from obr_pin.grading.calibration import grade
+from obr_pin.grading.calibration import KINEMATIC_METRICS, grade
 from obr_pin.grading.dynamics import grade_dynamics
 from obr_pin.grading.frf import grade_frf
 from obr_pin.identification import CALIBRATION_LAYOUT, Calibration, DynamicsIdentification, TendonStretch
@@ -310,17 +310,7 @@ def grade_identification(result: IdentificationResult, params: PlantParameters, 
         heldout_recordings=result.dynamics_recordings("heldout"),
         stretch=TendonStretch(result.calibration.tendon_stiffness),
     )
-    metrics = {
-        name: calibration[name]
-        for name in (
-            "stage_transform_err_mm",
-            "stage_transform_err_deg",
-            "gear_ratio_rel_err_max",
-            "limits_err_deg_max",
-            "encoder_offset_err_deg_max",
-            "needle_offset_err_deg",
-        )
-    }
+    metrics = {name: calibration[name] for name in (*KINEMATIC_METRICS, "needle_offset_err_deg")}
     metrics["frf_freq_rel_err_max"] = frf["frf_freq_rel_err_max"] if frf is not None else None
     for name in ("friction_rms_rel_max", "base_params_heldout_rel_err", "nominal_heldout_rel_err"):
         metrics[name] = dynamics[name]
