@@ -276,3 +276,21 @@ def test_recording_set_is_a_lazy_sequence(tmp_path, params, model, counting):
     assert isinstance(recordings[1:], RecordingSet) and len(recordings[1:]) == 1
     assert recordings[-1].name == "hold-1"
     assert all(isinstance(p, Path) for p in recordings.paths)
+
+
+def test_a_cluster_without_workers_ends_the_campaign_instead_of_waiting(monkeypatch, tmp_path):
+    """A cluster whose workers died or never came: after NO_WORKER_TIMEOUT the unfinished tasks
+    are reported as NoWorkerError, the finished ones kept (a bounded wait, not a hang)."""
+    import math
+
+    from distributed import Client, LocalCluster
+
+    from obr_pin.experiment import campaign_engine
+
+    monkeypatch.setattr(campaign_engine, "NO_WORKER_TIMEOUT", 1.5)
+    tasks = [Task(f"root-{k}", math.sqrt, (float(k),)) for k in range(3)]
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster, Client(cluster) as client:
+        results, errors = run_tasks_collect(tasks, out_dir=tmp_path, scheduler=client, progress=False)
+    assert results == []
+    assert [(e.name, e.error_type) for e in errors] == [(t.name, "NoWorkerError") for t in tasks]
+    assert "no worker for 1.5 s" in errors[0].detail

@@ -5,24 +5,27 @@ is stored and how a stored one is checked), skips those whose stored result chec
 runs the rest in this process (``scheduler="serial"``) or on a cluster (a ``LocalCluster`` of
 one-thread worker processes started with :data:`WORKER_ENVIRONMENT`, a scheduler address, or a
 ``distributed.Client``), and returns the results by name; every job that raised is reported, named,
-in one :class:`~obr_pin.errors.CampaignError` after the others have finished. Interrupts cancel the
-cluster's futures and propagate. What a job is (an experiment on a rig, a plain function call)
-is the campaign module's business.
+in one :class:`~obr_pin.errors.CampaignError` after the others have finished; a cluster left
+without any worker for :data:`NO_WORKER_TIMEOUT` reports its unfinished jobs so rather than wait
+for ever. Interrupts cancel the cluster's futures and propagate. What a job is (an experiment on
+a rig, a plain function call) is the campaign module's business.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import os
+import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from obr_pin.errors import CampaignError, DataError, InputError, TaskError
 
-__all__ = ["SERIAL", "WORKER_ENVIRONMENT", "Job", "run_jobs", "usable_cores"]
+__all__ = ["NO_WORKER_TIMEOUT", "POLL_INTERVAL", "SERIAL", "WORKER_ENVIRONMENT", "Job", "run_jobs", "usable_cores"]
 
 _LOG = logging.getLogger("obr_pin.experiment.campaign")
 
@@ -38,6 +41,11 @@ WORKER_ENVIRONMENT = {
     "NUMBA_NUM_THREADS": "1",
 }
 SERIAL = "serial"
+#: [s] a cluster without any worker this long ends the campaign: its unfinished jobs are reported
+#: (``NoWorkerError``) instead of waiting for workers that will not come (dead or never started).
+NO_WORKER_TIMEOUT = 120.0
+#: [s] how often the results are looked for while none is ready.
+POLL_INTERVAL = 0.05
 
 
 @dataclass(frozen=True)
@@ -160,17 +168,21 @@ def _run_distributed(
             future = client.submit(job.function, *job.args, key=f"obr-{job.name}-{os.urandom(4).hex()}", pure=False)
             futures[future] = job
         try:
-            for future in as_completed(list(futures), loop=client.loop):
-                job = futures[future]
-                if future.status == "error":
-                    failure = future.exception()
-                    trace = "".join(traceback.format_tb(future.traceback())) if future.traceback() else None
-                    errors.append(_failure(job.name, failure, trace))
-                elif future.status == "cancelled":
-                    errors.append(TaskError(job.name, "CancelledError", "the task was cancelled", ""))
-                else:
-                    results[job.name] = future.result()
-                bar.update(1)
+            finished = as_completed(list(futures), loop=client.loop)
+            without_workers = _WorkerWatch(client)
+            unfinished = dict(futures)
+            while unfinished:
+                batch = finished.next_batch(block=False)
+                if not batch:
+                    if without_workers.expired():
+                        _abandon(unfinished.values(), errors, bar)
+                        client.cancel(list(unfinished))
+                        return
+                    time.sleep(POLL_INTERVAL)
+                    continue
+                for future in batch:
+                    _collect(unfinished.pop(future), future, results, errors)
+                    bar.update(1)
         except BaseException:
             client.cancel(list(futures))
             raise
@@ -179,6 +191,52 @@ def _run_distributed(
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _collect(job: Job, future: Any, results: dict[str, Any], errors: list[TaskError]) -> None:
+    """A finished future's result into ``results``, or its failure into ``errors``."""
+    if future.status == "error":
+        failure = future.exception()
+        trace = "".join(traceback.format_tb(future.traceback())) if future.traceback() else None
+        errors.append(_failure(job.name, failure, trace))
+    elif future.status == "cancelled":
+        errors.append(TaskError(job.name, "CancelledError", "the task was cancelled", ""))
+    else:
+        results[job.name] = future.result()
+
+
+def _abandon(jobs: Iterable[Job], errors: list[TaskError], bar: Any) -> None:
+    """Report ``jobs``, unfinished after the cluster stayed without workers (:data:`NO_WORKER_TIMEOUT`)."""
+    message = (
+        f"the cluster had no worker for {NO_WORKER_TIMEOUT:g} s (the worker processes died or never joined): "
+        "the task was not run"
+    )
+    for job in jobs:
+        errors.append(TaskError(job.name, "NoWorkerError", message, ""))
+        bar.update(1)
+    _LOG.error("campaign abandoned: %s", message)
+
+
+class _WorkerWatch:
+    """Whether ``client``'s cluster has been without any worker for :data:`NO_WORKER_TIMEOUT` s
+    (asked at most once a second)."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self.since: float | None = None
+        self.asked = -math.inf
+
+    def expired(self) -> bool:
+        now = time.monotonic()
+        if now - self.asked < 1.0:
+            return self.since is not None and now - self.since > NO_WORKER_TIMEOUT
+        self.asked = now
+        if self.client.scheduler_info().get("workers"):
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = now
+        return now - self.since > NO_WORKER_TIMEOUT
 
 
 def usable_cores() -> int:
