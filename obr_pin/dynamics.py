@@ -184,7 +184,9 @@ class RobotDynamics:
         """(kinetic, potential) energy [J]: 1/2 dtheta^T M dtheta (rotor armature included) and the
         potential in gravity (zero at the origin of {B})."""
         velocity = self._velocity(dtheta)
-        kinetic = 0.5 * float(velocity @ self.mass_matrix(theta, check_limits=check_limits) @ velocity)
+        mass = self.mass_matrix(theta, check_limits=check_limits)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below
+            kinetic = 0.5 * float(velocity @ mass @ velocity)
         if not np.isfinite(kinetic):
             raise InputError("the kinetic energy overflows float64: dtheta is too large", argument="dtheta")
         q = self._complete(theta, check_limits).q
@@ -196,7 +198,9 @@ class RobotDynamics:
 
     def link_torque(self, tau_motor: npt.ArrayLike) -> FloatArray:
         """Link-side torque [N m] from motor-shaft torques [N m]: tau = tau_m / r."""
-        torque = finite_vector(tau_motor, len(self.axes), "tau_motor") / self.params.gear_ratio[self._axis_numbers]
+        motor = finite_vector(tau_motor, len(self.axes), "tau_motor")
+        with np.errstate(over="ignore"):  # checked below
+            torque = motor / self.params.gear_ratio[self._axis_numbers]
         if not np.all(np.isfinite(torque)):
             raise InputError("tau_motor / r overflows float64", argument="tau_motor")
         return torque

@@ -269,7 +269,8 @@ class ClosedLoopModel(Solvers, ReducedDynamics):
         """gamma = (dJ/dt) v: the residual's second derivative at zero joint acceleration.
 
         Valid on the manifold with a velocity that keeps it (``J v = 0``): then the residual's
-        acceleration is ``J dv + gamma``. 3D rows: difference of the points' classical accelerations
+        acceleration is ``J dv + gamma``. Raises InputError where v is so large that gamma
+        overflows float64. 3D rows: difference of the points' classical accelerations
         (world); 6D rows: ``a2 - Ad(M2^-1 M1) a1``, spatial accelerations in the frames' own axes.
         """
         model, data = self.model, self.data
@@ -278,18 +279,23 @@ class ClosedLoopModel(Solvers, ReducedDynamics):
         pin.updateFramePlacements(model, data)
         gamma = np.empty(self.residual_size)
         row = 0
-        for is_point, frame1, frame2 in self._pairs:
-            if is_point:
-                a1 = pin.getFrameClassicalAcceleration(model, data, frame1, _LWA).linear
-                a2 = pin.getFrameClassicalAcceleration(model, data, frame2, _LWA).linear
-                gamma[row : row + 3] = a2 - a1
-                row += 3
-            else:
-                m21 = data.oMf[frame2].actInv(data.oMf[frame1])
-                a1 = pin.getFrameAcceleration(model, data, frame1, _LOCAL).vector
-                a2 = pin.getFrameAcceleration(model, data, frame2, _LOCAL).vector
-                gamma[row : row + 6] = a2 - m21.action @ a1
-                row += 6
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below
+            for is_point, frame1, frame2 in self._pairs:
+                if is_point:
+                    a1 = pin.getFrameClassicalAcceleration(model, data, frame1, _LWA).linear
+                    a2 = pin.getFrameClassicalAcceleration(model, data, frame2, _LWA).linear
+                    gamma[row : row + 3] = a2 - a1
+                    row += 3
+                else:
+                    m21 = data.oMf[frame2].actInv(data.oMf[frame1])
+                    a1 = pin.getFrameAcceleration(model, data, frame1, _LOCAL).vector
+                    a2 = pin.getFrameAcceleration(model, data, frame2, _LOCAL).vector
+                    gamma[row : row + 6] = a2 - m21.action @ a1
+                    row += 6
+        if not np.all(np.isfinite(gamma)):
+            raise InputError(
+                "the acceleration bias overflows float64: the joint speeds v (G dtheta) are too large", argument="v"
+            )
         return gamma
 
     def actuated_state(

@@ -55,15 +55,16 @@ def _rhombus_ik(
     """Vectorised :func:`obr_pin.thesis.kinematics.rhombus_ik`: (theta_a, theta_b, reachable)."""
     k = bracket * np.sin(theta_g)
     m = length + bracket * np.cos(theta_g)
-    a = 2 * m * x - 2 * k * y
-    b = 2 * k * x + 2 * m * y
-    with np.errstate(invalid="ignore", divide="ignore"):
+    # points too far for float64 give inf or NaN here, and a False ``ok`` (NaN compares False)
+    with np.errstate(all="ignore"):
+        a = 2 * m * x - 2 * k * y
+        b = 2 * k * x + 2 * m * y
         c = (x**2 + y**2 + m**2 + k**2 - length**2) / np.hypot(a, b)
         ok = np.abs(c) <= 1.0
         theta_b = np.arctan2(c, -np.sqrt(np.clip(1 - c**2, 0.0, None))) - np.arctan2(a, b)
-    n1 = x * np.cos(theta_b) + y * np.sin(theta_b) - m
-    n2 = -x * np.sin(theta_b) + y * np.cos(theta_b) + k
-    return np.arctan2(n2, n1) + theta_b, theta_b, ok
+        n1 = x * np.cos(theta_b) + y * np.sin(theta_b) - m
+        n2 = -x * np.sin(theta_b) + y * np.cos(theta_b) + k
+        return np.arctan2(n2, n1) + theta_b, theta_b, ok
 
 
 def _line_admissible(robot: Any, x: FloatArray, p_f: FloatArray, theta12: FloatArray) -> BoolArray:
@@ -72,20 +73,23 @@ def _line_admissible(robot: Any, x: FloatArray, p_f: FloatArray, theta12: FloatA
     the back stage, then the forward map of :func:`admissible_tips` as the check)."""
     p = robot.params
     lower, upper = robot.theta_lower, robot.theta_upper
-    span = x - p_f
-    depth = np.linalg.norm(span, axis=1)
-    normal = p.transform_front_to_back.rotation[:, 2]
-    ok = (depth <= p.l_n) & (span @ normal > 0.0)
-    direction = span / np.where(depth > 0.0, depth, 1.0)[:, None]
-    p_b = x - (p.l_n + p.l_s) * direction
-    radial = p_b[:, 1] ** 2 + p_b[:, 2] ** 2 - p.d_bg**2
-    y_ee = -np.sqrt(np.clip(radial, 0.0, None))
-    denominator = y_ee**2 + p.d_bg**2
-    theta3 = np.arctan2(
-        (-p_b[:, 1] * p.d_bg + p_b[:, 2] * y_ee) / denominator, (p_b[:, 1] * y_ee + p_b[:, 2] * p.d_bg) / denominator
-    )
-    theta4, theta5, back_ok = _rhombus_ik(p_b[:, 0], y_ee, p.l_b, p.l_bg, p.theta_g)
-    theta = wrap_to_limits(np.column_stack([theta12, theta3, theta4, theta5]), lower, upper)
+    # tips too far for float64 give inf or NaN here, and False masks (NaN compares False)
+    with np.errstate(all="ignore"):
+        span = x - p_f
+        depth = np.linalg.norm(span, axis=1)
+        normal = p.transform_front_to_back.rotation[:, 2]
+        ok = (depth <= p.l_n) & (span @ normal > 0.0)
+        direction = span / np.where(depth > 0.0, depth, 1.0)[:, None]
+        p_b = x - (p.l_n + p.l_s) * direction
+        radial = p_b[:, 1] ** 2 + p_b[:, 2] ** 2 - p.d_bg**2
+        y_ee = -np.sqrt(np.clip(radial, 0.0, None))
+        denominator = y_ee**2 + p.d_bg**2
+        theta3 = np.arctan2(
+            (-p_b[:, 1] * p.d_bg + p_b[:, 2] * y_ee) / denominator,
+            (p_b[:, 1] * y_ee + p_b[:, 2] * p.d_bg) / denominator,
+        )
+        theta4, theta5, back_ok = _rhombus_ik(p_b[:, 0], y_ee, p.l_b, p.l_bg, p.theta_g)
+        theta = wrap_to_limits(np.column_stack([theta12, theta3, theta4, theta5]), lower, upper)
     # a pose at a limit comes back from the IK a rounding error beyond it: allow 1e-9 rad (clipping
     # the joints), the forward check below still holds the tip to 1e-9 m
     ok &= back_ok & (radial >= 0.0) & robot.limits.actuated_mask(theta, slack=1e-9)
