@@ -10,11 +10,13 @@ controller on the simulated robot. Afterwards it grades each run twice: the thes
 (encoder angles against the reference through the calibrated model, Table 7's layout, the
 thesis's values beside) and the TRUE needle tip of the simulated robot against the target path,
 also for the same controller without calibration. Plots like thesis Figs. 31-33 and the true tip
-error over time go into ``--out``.
+error over time go into ``--out``. The controller runs are shared between this process and
+``--workers`` - 1 spawned ones (default: the usable cores; the runs without calibration start
+while this process calibrates).
 
 Run:  python examples/insert_needle.py [--seed 0] [--controllers pid_gravity,computed_torque]
           [--quick] [--viewer] [--json report.json] [--out out/insert_needle] [--calibration FILE]
-          [--angle-deg 30] [--depth-mm 25] [--speed-mm-s 10]
+          [--angle-deg 30] [--depth-mm 25] [--speed-mm-s 10] [--workers N]
 """
 
 from __future__ import annotations
@@ -46,6 +48,9 @@ def _arguments(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--angle-deg", type=float, default=None, help="insertion angle below horizontal [deg]")
     parser.add_argument("--depth-mm", type=float, default=None, help="depth into the tissue [mm]")
     parser.add_argument("--speed-mm-s", type=float, default=None, help="peak insertion speed [mm/s]")
+    parser.add_argument(
+        "--workers", type=int, default=None, help="processes for the controller runs (default: the usable cores)"
+    )
     return parser.parse_args(argv)
 
 
@@ -89,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             calibration=args.calibration,
             progress=sys.stderr.isatty(),
             path=settings,
+            workers=args.workers,
             log=lambda line: print(f"[{time.perf_counter() - started:6.1f} s] {line}", flush=True),
         )
     except ObrPinError as error:

@@ -81,3 +81,17 @@ def test_bad_arguments_raise_before_motion(tmp_path) -> None:
     with pytest.raises(InputError, match="holds the results of seed 5"):
         run_job(0, quick=True, out_dir=run_job_seed)
     assert not (tmp_path / "calibration").exists() and not (run_job_seed / "calibration").exists()
+
+
+def test_the_runs_in_worker_processes_give_the_serial_results(tmp_path) -> None:
+    """The job's runs shared with a spawned worker (the design-belief run during the calibration)
+    give the same grades as all in this process: the plants are seeded, the laws are the same code.
+    The second job resumes the first's calibration and identification from ``out_dir``."""
+    options = {"quick": True, "controllers": ("pid_gravity", "computed_torque"), "out_dir": tmp_path}
+    serial = run_job(0, workers=1, uncalibrated=("computed_torque",), **options).report
+    parallel = run_job(0, workers=2, uncalibrated=("computed_torque",), **options).report
+    assert parallel["timings_s"]["workers"] == 2 and serial["timings_s"]["workers"] == 1
+    assert parallel["controllers"] == serial["controllers"]
+    assert parallel["controllers"]["computed_torque"]["true_tip_rms_uncalibrated_mm"] > 5.0  # ran, on the design model
+    with pytest.raises(InputError, match="workers"):
+        run_job(0, workers=0, **options)

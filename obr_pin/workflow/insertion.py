@@ -45,11 +45,13 @@ import numpy as np
 from obr_pin.control import Belief, SafetySupervisor, StretchCompensated
 from obr_pin.control.references import Trajectory
 from obr_pin.errors import InputError
+from obr_pin.experiment.campaign_engine import usable_cores
 from obr_pin.io import write_text_atomic
 from obr_pin.sim import as_built
 from obr_pin.workflow.insertion_identify import identify_belief, load_or_calibrate
 from obr_pin.workflow.insertion_path import PathSettings, path_targets, plan_path
-from obr_pin.workflow.insertion_runs import CONTROLLERS, ControllerRun, build_controller, run_controller
+from obr_pin.workflow.insertion_pool import RunPool
+from obr_pin.workflow.insertion_runs import CONTROLLERS, ControllerRun, build_controller
 
 __all__ = [
     "CONTROLLERS",
@@ -118,9 +120,11 @@ def run_seed(
     progress: bool = False,
     identification: str | None = None,
     uncalibrated: Sequence[str] | None = None,
+    workers: int | None = 1,
 ) -> dict[str, Any]:
     """:func:`run_job`'s report alone (JSON-ready; a picklable top-level task for
-    :func:`obr_pin.experiment.campaign.run_tasks`); the options are :func:`run_job`'s."""
+    :func:`obr_pin.experiment.campaign.run_tasks`); the options are :func:`run_job`'s, but
+    ``workers`` defaults to 1 (a campaign's task already has its process)."""
     return run_job(
         seed,
         quick=quick,
@@ -130,6 +134,7 @@ def run_seed(
         progress=progress,
         identification=identification,
         uncalibrated=uncalibrated,
+        workers=workers,
     ).report
 
 
@@ -146,6 +151,7 @@ def run_job(
     uncalibrated: Sequence[str] | None = None,
     identified_gravity: bool | None = None,
     log: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> InsertionJob:
     """Calibrate, identify, control and grade on ``as_built(seed)`` (module docstring).
 
@@ -167,10 +173,15 @@ def run_job(
             ``identification="dynamics"``) instead of the calibrated model's (nominal inertias);
             default: with ``"dynamics"``.
         log: called with a line per stage (default: the module logger).
+        workers: processes for the controller runs, this one included (default: the usable cores;
+            1: every run in this process). The design-belief runs start in a worker while this
+            process calibrates and identifies; the calibrated runs are shared
+            (:mod:`obr_pin.workflow.insertion_pool`). The results do not depend on it.
 
     Returns:
         The job; ``report`` is ``{"seed", "path", "calibration", "identification", "controllers":
-        {name: grades}, "timings_s"}``, also written to ``out_dir/report.json``.
+        {name: grades}, "timings_s"}``, also written to ``out_dir/report.json``; ``timings_s`` holds
+        each stage's and each run's wall time, ``workers`` and the job's wall time ``total`` [s].
 
     Raises:
         InputError: bad arguments (before any motion).
@@ -201,8 +212,65 @@ def run_job(
         SafetySupervisor(StretchCompensated(design, check_stability=False), design, target=target).check_reference(
             design_path
         )
+    processes = usable_cores() if workers is None else workers
+    if isinstance(processes, bool) or not isinstance(processes, int) or not 1 <= processes <= 64:
+        raise InputError(f"workers must be an integer in [1, 64] or None, not {workers!r}")
+    started = time.perf_counter()
+    plain_names = [name for name in controllers if name in uncalibrated]
+    with RunPool(min(processes - 1, len(controllers) + len(plain_names)), progress=progress) as pool:
+        params = as_built(seed=seed)  # the TRUTH: grading only
+        for name in plain_names:  # no calibration needed: a worker runs them meanwhile
+            pool.submit(("design", name), name, params, seed, design, design_path, target)
+        job = _calibrated_job(
+            seed, params, directory, calibration, method, identified_gravity, line, settings, progress, say
+        )
+        keys = [("design", name) for name in plain_names] + [("calibrated", name) for name in controllers]
+        for name in controllers:
+            pool.submit(("calibrated", name), name, params, seed, job.belief, job.trajectory, target)
+        runs = pool.gather(keys)
+    timings = job.report["timings_s"]
+    for name in controllers:
+        run, seconds = runs[("calibrated", name)]
+        timings[name] = round(seconds, 2)
+        grades = run.grades
+        if name in plain_names:
+            plain, seconds = runs[("design", name)]
+            grades["true_tip_rms_uncalibrated_mm"] = plain.grades["true_tip_rms_mm"]
+            grades["uncalibrated_error"] = plain.grades.get("error")
+            timings[f"{name}_uncalibrated"] = round(seconds, 2)
+        else:
+            grades["true_tip_rms_uncalibrated_mm"] = None
+        job.runs[name] = run
+        job.report["controllers"][name] = grades
+        say(
+            f"{name}: tip {grades['tip_rms_mm']:.3f} mm RMS (encoders), true tip {grades['true_tip_rms_mm']:.3f} mm"
+            + (
+                f" (uncalibrated {grades['true_tip_rms_uncalibrated_mm']:.3f} mm)"
+                if grades["true_tip_rms_uncalibrated_mm"] is not None
+                else ""
+            )
+        )
+    timings["workers"] = processes
+    timings["total"] = round(time.perf_counter() - started, 2)
+    write_text_atomic(directory / "report.json", json.dumps(job.report, indent=1, sort_keys=True, default=_jsonable))
+    return job
+
+
+def _calibrated_job(
+    seed: int,
+    params: Any,
+    directory: Path,
+    calibration: str | os.PathLike[str] | None,
+    method: str,
+    identified_gravity: bool,
+    line: Any,
+    settings: PathSettings,
+    progress: bool,
+    say: Callable[[str], None],
+) -> InsertionJob:
+    """The calibration, the identification and the path on the calibrated belief: the job without
+    its runs."""
     timings: dict[str, float] = {}
-    params = as_built(seed=seed)  # the TRUTH: grading only
     clock = time.perf_counter()
     calibrated, calibration_report = load_or_calibrate(
         params, seed, directory=directory, calibration=calibration, quick=True, progress=progress, say=say
@@ -238,31 +306,6 @@ def run_job(
         belief=belief,
         trajectory=trajectory,
     )
-    for name in controllers:
-        clock = time.perf_counter()
-        run = run_controller(name, params, seed, belief, trajectory, target, progress=progress)
-        timings[name] = round(time.perf_counter() - clock, 2)
-        grades = run.grades
-        if name in uncalibrated:
-            clock = time.perf_counter()
-            plain = run_controller(name, params, seed, design, design_path, target, progress=progress)
-            grades["true_tip_rms_uncalibrated_mm"] = plain.grades["true_tip_rms_mm"]
-            grades["uncalibrated_error"] = plain.grades.get("error")
-            timings[f"{name}_uncalibrated"] = round(time.perf_counter() - clock, 2)
-        else:
-            grades["true_tip_rms_uncalibrated_mm"] = None
-        job.runs[name] = run
-        job.report["controllers"][name] = grades
-        say(
-            f"{name}: tip {grades['tip_rms_mm']:.3f} mm RMS (encoders), true tip {grades['true_tip_rms_mm']:.3f} mm"
-            + (
-                f" (uncalibrated {grades['true_tip_rms_uncalibrated_mm']:.3f} mm)"
-                if grades["true_tip_rms_uncalibrated_mm"] is not None
-                else ""
-            )
-        )
-    timings["total"] = round(sum(v for k, v in timings.items() if k != "total"), 2)
-    write_text_atomic(directory / "report.json", json.dumps(job.report, indent=1, sort_keys=True, default=_jsonable))
     return job
 
 
