@@ -130,6 +130,11 @@ class Completion:
         self._placed_checked = False  # whether those checks included the gimbal limits
         self._slide_index = int(layout.v_needle[2]) if layout.v_needle.size else -1
         self.fallbacks = 0  # completions that needed the reference projection (0 in the tests)
+        self._seed_head = (
+            self._geometry, self.rotation_front, self.origin_front, self._mounting, layout.v_axes, layout.rhombus_a,
+            layout.rhombus_b, layout.v_passive4, layout.v_passive3, layout.v_needle,
+        )  # fmt: skip
+        self._seed_tail = (self._lower, self._upper, layout.limits.opening_min, layout.limits.opening_max)
         self._check_seed()
 
     def _check_seed(self) -> None:
@@ -143,6 +148,20 @@ class Completion:
                 f"the closed-form completion does not close this model's loops at home (residual {residual:.2e}): "
                 "the model and its ObrParameters disagree"
             )
+
+    def close_fast(self, theta: FloatArray, check_limits: bool) -> FloatArray | None:
+        """:meth:`close` with G for a validated ``theta``, on its usual path alone: the closed forms
+        close the loops at the first check (the OBR's always do). None where :meth:`close` must
+        decide: the last pose again, a singular or limit verdict, a Newton step, an overflow."""
+        if same(self._last_theta, theta):
+            return None
+        q = self._neutral.copy()
+        status, _ = ck.seed(theta, *self._seed_head, check_limits, *self._seed_tail, q)
+        if status != ck.OK or not all_finite(q) or not self.compiled.closes(q):
+            return None
+        self.check_passive(q, check_limits)
+        self._remember(theta, q, check_limits)
+        return q
 
     def _run_seed(self, theta: FloatArray, check_limits: bool, q: FloatArray) -> tuple[int, int]:
         layout, limits = self.layout, self.layout.limits

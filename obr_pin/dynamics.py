@@ -67,7 +67,8 @@ class RobotDynamics:
         if cached is not None:
             completion.closed(cached.q)
             return cached.q
-        return completion.close(theta, checked, with_basis=True)
+        q = completion.close_fast(theta, checked)
+        return q if q is not None else completion.close(theta, checked, with_basis=True)
 
     # ------------------------------------------------------------------ one call
     def dynamics(

@@ -94,6 +94,23 @@ class CompiledClosure:
         self._torque = np.zeros(na)
         self._no_acceleration = np.zeros(na)
         self._closed_at = np.full(self.model.nq, np.nan)  # the q that basis/factored belong to
+        # the closure kernel's arrays, bound once for closes() (the same objects polish() passes)
+        self._closure_head = (
+            self.views.placements,
+            self._jacobian,
+            self._masks,
+            *self._layout,
+            loop.actuated,
+            loop.passive,
+        )
+        self._closure_tail = (
+            self.residual,
+            self.constraint_jacobian,
+            self._factored,
+            self._tau,
+            self.basis,
+            self._step,
+        )
         self.steps = 0  # Newton steps taken by polish() since construction (0 on the OBR's closed forms)
 
     # ------------------------------------------------------------------ closure and G
@@ -183,6 +200,22 @@ class CompiledClosure:
             else:
                 q[:] = pin.integrate(model, q, self._step)
         raise AssertionError("unreachable")  # pragma: no cover
+
+    def closes(self, q: FloatArray) -> bool:
+        """Whether ``q`` (nq,), float64 and checked by the caller, closes the loops to the tolerance
+        on one ``pin.computeJointJacobians``: then G and the QR are formed at q, as after
+        :meth:`polish`. False forms nothing (:meth:`polish` decides then: a Newton step, or the
+        errors). The lean first check of the closed-form completion's usual path."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        self.views.refresh()
+        status, _, _ = kernels.closure(
+            *self._closure_head, self.tolerance, self.loop.singular_tolerance, *self._closure_tail
+        )
+        if status == kernels.CLOSED:
+            self._closed_at[:] = q
+            return True
+        self._closed_at[:] = np.nan
+        return False
 
     def _configuration(self, q: object) -> FloatArray:
         return finite_vector(q, self.model.nq, "q")  # type: ignore[arg-type]
