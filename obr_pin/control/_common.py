@@ -12,6 +12,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.closed_loop.compiled import ActuatedTerms
 from obr_pin.control._kernels import friction_law, rate_step
 from obr_pin.errors import InputError
 from obr_pin.experiment.signals import Measurement, Reference
@@ -126,16 +127,18 @@ class Dynamics(NamedTuple):
     G: FloatArray
 
 
-def dynamics(robot: Robot, theta: FloatArray, dtheta: FloatArray) -> Dynamics:
+def dynamics(robot: Robot, theta: FloatArray, dtheta: FloatArray, *, out: ActuatedTerms | None = None) -> Dynamics:
     """M, h, G of ``robot`` at (theta, dtheta) without checking joint limits (a controller must not
     stop because a reading lies a hair past a model limit).
 
     The one place the controllers call the model's dynamics: ``Robot.dynamics`` (one closure for
-    all three) where the robot has it, else the per-call methods (which share one cached closure).
+    all three; into the buffers ``out``, ``ActuatedTerms.empty(5)``, when given: the result then
+    lives there until the next call) where the robot has it, else the per-call methods (which
+    share one cached closure).
     """
     fast = getattr(robot, "dynamics", None)
     if fast is not None:
-        terms = fast(theta, dtheta, check_limits=False)
+        terms = fast(theta, dtheta, check_limits=False, out=out)
         return Dynamics(terms.M, terms.h, terms.G)
     return Dynamics(
         robot.mass_matrix(theta, check_limits=False),

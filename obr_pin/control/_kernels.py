@@ -68,15 +68,24 @@ def computed_torque_command(
     kp: FloatArray,
     kd: FloatArray,
     gear_ratio: FloatArray,
+    friction_error_rate: FloatArray,
+    packed: FloatArray,
+    regularisation: float,
+    has_friction: bool,
+    limit: FloatArray,
     feed_forward: FloatArray,
     error: FloatArray,
     command: FloatArray,
-) -> None:
-    """Eq. 48 on the links, then through the gear: feed_forward = M ddtheta_ref + h - G_model +
-    gravity [N m, link side] (h holds G_model: the law's gravity may be the identified one),
-    error = target - theta [rad], command = r (feed_forward + Kp error + Kd (dtheta_ref - rate))
-    [N m, motor side] (friction and the limit are added by the caller)."""
+    clipped: BoolArray,
+) -> bool:
+    """Eq. 48 on the links, then through the gear, with the friction law at the demanded speed:
+    feed_forward = M ddtheta_ref + h - G_model + gravity [N m, link side] (h holds G_model: the
+    law's gravity may be the identified one), error = target - theta [rad], command = r
+    (feed_forward + Kp error + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda error) / r)
+    [N m, motor side] (F only ``has_friction``); ``clipped`` marks |command| above ``limit``
+    (the caller clips), the return whether any is."""
     n = theta.shape[0]
+    demanded = np.empty(n)
     for i in range(n):
         total = 0.0
         for j in range(n):
@@ -86,6 +95,13 @@ def computed_torque_command(
         e = target[i] - theta[i]
         error[i] = e
         command[i] = gear_ratio[i] * (total + kp[i] * e + kd[i] * (dtheta_ref[i] - rate[i]))
+        demanded[i] = (dtheta_ref[i] + friction_error_rate[i] * e) / gear_ratio[i]
+    if has_friction:
+        friction = np.empty(n)
+        friction_law(packed, regularisation, demanded, friction)
+        for i in range(n):
+            command[i] += friction[i]
+    return clip_mask(command, limit, clipped)
 
 
 @_jit
@@ -123,10 +139,12 @@ def pid_command(
     period: float,
     integral: FloatArray,
     command: FloatArray,
-) -> None:
+    clipped: BoolArray,
+) -> bool:
     """PID + gravity (thesis ch. VI.1): e = theta_ref - theta, I += T e, command = r (Kp e + Ki I +
     Kd (dtheta_ref - rate) + G) [N m, motor side]; where the command passes the limit in the
-    error's direction the integral keeps its previous value (conditional integration)."""
+    error's direction the integral keeps its previous value (conditional integration).
+    ``clipped`` marks |command| above ``limit`` (the caller clips), the return whether any is."""
     for i in range(theta.shape[0]):
         e = theta_ref[i] - theta[i]
         rest = kp[i] * e + kd[i] * (dtheta_ref[i] - rate[i]) + gravity[i]
@@ -137,6 +155,7 @@ def pid_command(
             integral[i] = previous
             value = gear_ratio[i] * (rest + ki[i] * previous)
         command[i] = value
+    return clip_mask(command, limit, clipped)
 
 
 @_jit
@@ -183,14 +202,16 @@ def stretch_compensated_command(
     regularisation: float,
     has_friction: bool,
     command: FloatArray,
-) -> None:
+    clipped: BoolArray,
+) -> bool:
     """The stretch-compensated law (:mod:`obr_pin.control.stretch_compensated`): the stretch
     tau_t / k and its one-period difference (zero on the first period) give the motor target and
     its rate; e = target - theta; I += T e; command = r (Kp e + Ki I + Kd (rate_target - rate) +
     tau_t + J_a ddtheta_ref) + F((rate_target + lambda e) / r) [N m, motor side], lambda the
     ``friction_error_rate``; ``stretch`` is updated in place. Conditional integration: when any
     axis with Ki > 0 passes its limit in the error's direction, every axis doing so keeps its
-    previous integral."""
+    previous integral. ``clipped`` marks |command| above ``limit`` (the caller clips), the return
+    whether any is."""
     n = theta.shape[0]
     errors = np.empty(n)
     rests = np.empty(n)
@@ -220,3 +241,4 @@ def stretch_compensated_command(
             if _winding(command[i], errors[i], limit[i]):
                 integral[i] = previous[i]
                 command[i] = gear_ratio[i] * (rests[i] + ki[i] * previous[i]) + friction[i]
+    return clip_mask(command, limit, clipped)

@@ -106,8 +106,14 @@ class BeliefController:
         return self._last_gravity
 
     def _limited(self, command: FloatArray) -> FloatArray:
+        """``command`` (5,) [N m] clipped to the torque limit, with a saturation event per axis at
+        its onset."""
         clipped = np.empty(5, dtype=bool)
-        if clip_mask(command, self.torque_limit, clipped):
+        return self._clip(command, clipped, clip_mask(command, self.torque_limit, clipped))
+
+    def _clip(self, command: FloatArray, clipped: npt.NDArray[np.bool_], anything: bool) -> FloatArray:
+        """:meth:`_limited` with the mask ``clipped`` (|command| above the limit) already formed."""
+        if anything:
             self.saturated_ticks += 1
             for axis in np.flatnonzero(clipped & ~self._clipped).tolist():
                 detail = f"command clipped to {self.torque_limit[axis] * 1e3:.1f} mN m"

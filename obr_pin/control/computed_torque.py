@@ -51,7 +51,15 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin.control._common import RateFilter, check_period, checked_inputs, dynamics, friction_torque, gain_vector
+from obr_pin.closed_loop.compiled import ActuatedTerms
+from obr_pin.control._common import (
+    RateFilter,
+    check_period,
+    checked_inputs,
+    dynamics,
+    friction_torque,
+    gain_vector,
+)
 from obr_pin.control._kernels import computed_torque_command
 from obr_pin.control.base import BeliefController
 from obr_pin.control.belief import Belief
@@ -126,6 +134,8 @@ class ComputedTorque(BeliefController):
         self.friction_error_rate = gain_vector(friction_error_rate, "friction_error_rate", "1/s")
         self._zero = np.zeros(5)
         self._no_mass = np.zeros((5, 5))
+        self._no_friction = np.zeros((5, 8))
+        self._terms = ActuatedTerms.empty(5)  # the model call's buffers
         self.reset()
         if check_stability:
             self.check_stability()
@@ -145,7 +155,7 @@ class ComputedTorque(BeliefController):
         theta = finite_vector(theta, 5, "theta")
         dtheta = finite_vector(dtheta, 5, "dtheta")
         ddtheta = finite_vector(ddtheta, 5, "ddtheta")
-        self._law((theta, dtheta), ddtheta, theta, theta, self._zero, self._zero)
+        self._law((theta, dtheta), ddtheta, theta, theta, self._zero, self._zero, with_friction=False, clip=False)
         return self._feed_forward.copy()
 
     def _law(
@@ -156,24 +166,32 @@ class ComputedTorque(BeliefController):
         theta: FloatArray,
         dtheta_ref: FloatArray,
         rate: FloatArray,
+        *,
+        with_friction: bool,
+        clip: bool = True,
     ) -> FloatArray:
-        """r (feed-forward at ``at`` = (angles, rates) + Kp (target - theta) + Kd (dtheta_ref - rate))
-        (5,) [N m, motor side], the feed-forward left in ``self._feed_forward`` and the error
-        target - theta [rad] in ``self._error`` (one compiled call after the model's)."""
+        """The command (5,) [N m, motor side]: r (feed-forward at ``at`` = (angles, rates) + Kp
+        (target - theta) + Kd (dtheta_ref - rate)), plus the friction law at the demanded speed
+        ``with_friction`` (and a law in the belief), clipped (events at the onsets) with ``clip``; the
+        feed-forward is left in ``self._feed_forward``, the error target - theta [rad] in
+        ``self._error`` (one compiled call after the model's)."""
         try:
-            terms = dynamics(self.belief.robot, *at)
+            terms = dynamics(self.belief.robot, *at, out=self._terms)
         except ObrPinError:
             self.gravity_at(at[0])  # records the failure once; the last feed-forward is held
             mass, nonlinear, model_gravity, gravity = self._no_mass, self._feed_forward, self._zero, self._zero
         else:
             mass, nonlinear, model_gravity = terms.M, terms.h, terms.G
             gravity = model_gravity if self.belief.gravity is None else self.belief.gravity_torque(at[0])
-        command = np.empty(5)
-        computed_torque_command(
+        command, clipped = np.empty(5), np.empty(5, dtype=bool)
+        friction = self.friction if with_friction else None
+        anything = computed_torque_command(
             mass, nonlinear, model_gravity, gravity, ddtheta, target, theta, dtheta_ref, rate, self.kp, self.kd,
-            self.gear_ratio, self._feed_forward, self._error, command,
+            self.gear_ratio, self.friction_error_rate, self._no_friction if friction is None else friction.packed,
+            1.0 if friction is None else friction.regularisation_speed, friction is not None, self.torque_limit,
+            self._feed_forward, self._error, command, clipped,
         )  # fmt: skip
-        return command
+        return self._clip(command, clipped, anything) if clip else command
 
     def motor_target(self, theta_ref: FloatArray) -> FloatArray:
         """The angle [rad, as the motors read it] the PD drives the reading to: ``theta_ref``, or with
@@ -204,10 +222,7 @@ class ComputedTorque(BeliefController):
         dtheta_ref = self._zero if ref.dtheta is None else ref.dtheta
         ddtheta_ref = self._zero if ref.ddtheta is None else ref.ddtheta
         at = (theta, rate) if self.dynamics_at == "measured" else (ref.theta, dtheta_ref)
-        command = self._law(at, ddtheta_ref, self.motor_target(ref.theta), theta, dtheta_ref, rate)
-        if self.friction is not None:
-            command += self.friction_feed_forward(dtheta_ref, self._error)
-        return self._limited(command)
+        return self._law(at, ddtheta_ref, self.motor_target(ref.theta), theta, dtheta_ref, rate, with_friction=True)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest at ``theta``: PD on the filtered rate, plus dG/dtheta where

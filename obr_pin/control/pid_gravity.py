@@ -96,12 +96,12 @@ class PIDGravity(BeliefController):
         self._tick(t)
         rate = self.filter.update(theta)
         gravity = self.gravity_at(theta if self.gravity == "measured" else ref.theta)
-        command = np.empty(5)
-        pid_command(
+        command, clipped = np.empty(5), np.empty(5, dtype=bool)
+        anything = pid_command(
             ref.theta, theta, self._zero if ref.dtheta is None else ref.dtheta, rate, gravity, self.kp, self.ki,
-            self.kd, self.gear_ratio, self.torque_limit, self.period, self.integral, command,
+            self.kd, self.gear_ratio, self.torque_limit, self.period, self.integral, command, clipped,
         )  # fmt: skip
-        return self._limited(command)
+        return self._clip(command, clipped, anything)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest at ``theta`` (see :mod:`obr_pin.control.stability`): states

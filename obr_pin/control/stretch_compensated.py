@@ -42,6 +42,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.closed_loop.compiled import ActuatedTerms
 from obr_pin.control._common import (
     RateFilter,
     check_period,
@@ -129,6 +130,7 @@ class StretchCompensated(BeliefController):
         self.armature = np.asarray(robot.params.armature, dtype=float) if robot.rotor_as_armature else np.zeros(5)
         self._zero = np.zeros(5)
         self._no_friction = np.zeros((5, 8))
+        self._terms = ActuatedTerms.empty(5)  # the model call's buffers
         self.reset()
         if check_stability:
             self.check_stability()
@@ -151,7 +153,7 @@ class StretchCompensated(BeliefController):
         """tau_t = M_l ddtheta + C dtheta + G (5,) [N m, link side] on the reference (the belief's
         identified gravity where it has one); the last value is held where the model cannot close."""
         try:
-            terms = dynamics(self.belief.robot, theta, dtheta)
+            terms = dynamics(self.belief.robot, theta, dtheta, out=self._terms)
         except ObrPinError:
             self.gravity_at(theta)  # records the failure once
             return self._tendon
@@ -169,17 +171,17 @@ class StretchCompensated(BeliefController):
         dtheta_ref = self._zero if ref.dtheta is None else ref.dtheta
         ddtheta_ref = self._zero if ref.ddtheta is None else ref.ddtheta
         tendon = self.tendon_torque(ref.theta, dtheta_ref, ddtheta_ref)
-        command = np.empty(5)
+        command, clipped = np.empty(5), np.empty(5, dtype=bool)
         friction = self.friction
-        stretch_compensated_command(
+        anything = stretch_compensated_command(
             tendon, self.stiffness, self.armature, ref.theta, dtheta_ref, ddtheta_ref, theta, rate,
             self.kp, self.ki, self.kd, self.friction_error_rate, self.gear_ratio, self.torque_limit, self.period,
             self._stretch, self._has_stretch, self.integral,
             self._no_friction if friction is None else friction.packed,
-            1.0 if friction is None else friction.regularisation_speed, friction is not None, command,
+            1.0 if friction is None else friction.regularisation_speed, friction is not None, command, clipped,
         )  # fmt: skip
         self._has_stretch = True
-        return self._limited(command)
+        return self._clip(command, clipped, anything)
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest: the PI-D (the feed-forward is on the reference; the friction
