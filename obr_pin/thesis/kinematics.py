@@ -1,5 +1,8 @@
 """Thesis ch. IV.1: forward and inverse kinematics in closed form, as printed, with corrected twins.
 
+The forward forms (eqs. 12-17) are here; the inverse ones (eqs. 18-23) in
+:mod:`obr_pin.thesis.inverse_kinematics`, re-exported here (one namespace for the chapter).
+
 Each function implements one printed equation (numbers in the docstrings). Where the print is
 wrong, the printed form stays here, named ``*_as_printed``, and the corrected one sits beside it;
 ``docs/thesis_errata.md`` lists the differences and the tests that show them. Angles in rad,
@@ -13,15 +16,23 @@ out of reach included. Nothing here imports the Pinocchio route (an import contr
 
 from __future__ import annotations
 
-import math
-from typing import Protocol
-
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin import limits
-from obr_pin.errors import InputError, UnreachableError
-from obr_pin.validation import finite_number, finite_vector, unit_vector
+from obr_pin.errors import InputError
+from obr_pin.thesis._checks import StageGeometry, _angle, _finite, _length, _offset, _symbol, _transform_matrix
+from obr_pin.thesis.inverse_kinematics import (
+    back_stage_ik,
+    back_stage_ik_as_printed,
+    front_point_on_needle_line,
+    front_stage_ik,
+    front_stage_ik_as_printed,
+    inverse_kinematics,
+    mount_point_from_tip,
+    rhombus_ik,
+    wrap_angle,
+)
+from obr_pin.validation import finite_vector, unit_vector
 
 __all__ = [
     "StageGeometry",
@@ -46,50 +57,6 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def _angle(value: object, name: str) -> float:
-    return finite_number(value, name, unit="rad")
-
-
-def _length(value: object, name: str) -> float:
-    # a robot's lengths: positive and at most 1 km (squares of larger ones approach float64's range)
-    return finite_number(value, name, low=0.0, high=1e3, low_open=True, unit="m")
-
-
-def _offset(value: object, name: str) -> float:
-    return finite_number(value, name, unit="m")
-
-
-def _finite(result: FloatArray, what: str) -> FloatArray:
-    if not np.all(np.isfinite(result)):
-        raise InputError(f"{what} is not finite: the inputs are too large for float64", argument=what)
-    return result
-
-
-class StageGeometry(Protocol):
-    """The thesis symbols the closed forms need (``obr_pin.parameters.ObrParameters`` has them)."""
-
-    @property
-    def l_f(self) -> float: ...
-    @property
-    def l_b(self) -> float: ...
-    @property
-    def l_fg(self) -> float: ...
-    @property
-    def d_fg(self) -> float: ...
-    @property
-    def l_bg(self) -> float: ...
-    @property
-    def d_bg(self) -> float: ...
-    @property
-    def l_s(self) -> float: ...
-    @property
-    def l_n(self) -> float: ...
-    @property
-    def theta_g(self) -> float: ...
-    @property
-    def transform_front_to_back(self) -> object: ...
 
 
 def _dh(theta: float, a: float, alpha: float = 0.0, d: float = 0.0) -> FloatArray:
@@ -204,38 +171,6 @@ def _back_arguments(*values: object) -> tuple[float, ...]:
     )
 
 
-def _transform_matrix(geometry: StageGeometry) -> FloatArray:
-    try:
-        transform = geometry.transform_front_to_back
-    except AttributeError:
-        raise InputError(
-            f"geometry must have the thesis symbols (ObrParameters), not {type(geometry).__name__}",
-            argument="geometry",
-        ) from None
-    homogeneous = getattr(transform, "homogeneous", transform)
-    try:
-        matrix = np.asarray(homogeneous, dtype=float)
-    except (TypeError, ValueError):
-        matrix = np.zeros(0)
-    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
-        raise InputError(
-            "geometry.transform_front_to_back must be a finite 4x4 transform (or pin.SE3)", argument="geometry"
-        )
-    return matrix
-
-
-def _symbol(geometry: StageGeometry, name: str) -> float:
-    try:
-        value = getattr(geometry, name)
-    except AttributeError:
-        raise InputError(f"geometry has no thesis symbol {name!r}: pass ObrParameters", argument="geometry") from None
-    if name in ("d_fg", "d_bg"):
-        return _offset(value, f"geometry.{name}")
-    if name == "theta_g":
-        return _angle(value, "geometry.theta_g")
-    return _length(value, f"geometry.{name}")
-
-
 def stage_points(theta: FloatArray, geometry: StageGeometry) -> tuple[FloatArray, FloatArray]:
     """Thesis eqs. 12, 13 and 15: (p_f, p_b) both in {B} [m] for theta (5,) [rad].
 
@@ -291,199 +226,3 @@ def needle_tip(theta: FloatArray, geometry: StageGeometry, *, r_s: FloatArray | 
         r_s = span / norm
     l_s, l_n = _symbol(geometry, "l_s"), _symbol(geometry, "l_n")
     return needle_tip_from_line(mount_point(p_b, r_s, l_s), p_f, l_n)
-
-
-def mount_point_from_tip(p_n: FloatArray, r_n: FloatArray, l_n: float) -> FloatArray:
-    """Thesis eq. 18: p_m = p_n - l_n r_n [m] (r_n unit)."""
-    p_n, r_n = finite_vector(p_n, 3, "p_n"), unit_vector(r_n, "r_n")
-    return _finite(p_n - _length(l_n, "l_n") * r_n, "p_m")
-
-
-def front_point_on_needle_line(p_m: FloatArray, r_n: FloatArray, geometry: StageGeometry) -> tuple[FloatArray, float]:
-    """Thesis eqs. 19-20: the front end-effector on the needle line, in {F}, and l_d [m].
-
-    The thesis only states that p_m, p_f and p_n are collinear; the missing condition is that p_f
-    lies in the front end-effector plane z_F = d_fg (eq. 12). Returns (p_f in {F}, l_d), where l_d
-    is the distance from p_m along the needle to that plane (negative: behind the hub).
-
-    Raises:
-        UnreachableError: the needle is parallel to the front plane (``stage="needle"``).
-        InputError: malformed input, r_n not unit.
-    """
-    p_m, r_n = finite_vector(p_m, 3, "p_m"), unit_vector(r_n, "r_n")
-    transform = _transform_matrix(geometry)
-    rotation, origin = transform[:3, :3], transform[:3, 3]
-    m_front = rotation.T @ (np.asarray(p_m) - origin)  # eq. 20
-    r_front = rotation.T @ np.asarray(r_n)
-    if abs(r_front[2]) < 1e-12:
-        raise UnreachableError("the needle line is parallel to the front end-effector plane", stage="needle")
-    l_d = (_symbol(geometry, "d_fg") - m_front[2]) / r_front[2]
-    return _finite(m_front + l_d * r_front, "p_f"), float(l_d)
-
-
-def front_stage_ik_as_printed(p_f: FloatArray, *, l_f: float, l_fg: float) -> tuple[float, float]:
-    """Thesis eq. 21 as printed: (theta1, theta2) [rad] from the in-plane point p_f (x, y) [m].
-
-    It is exact only for theta_g = 45 deg (k_f = l_fg / sqrt 2 stands for l_fg sin(theta_g) and
-    l_fg cos(theta_g) at once). Angles come out of atan2 unwrapped. Returns NaN when the point is
-    out of reach (|c_f| > 1, or the point at the base origin, where c_f divides by zero), as the printed
-    formula does; :func:`front_stage_ik` raises instead.
-    """
-    px, py = (np.float64(v) for v in _planar_point(p_f))  # numpy: overflow gives inf, then NaN, as printed
-    l_f, l_fg = _length(l_f, "l_f"), _length(l_fg, "l_fg")
-    k = l_fg / np.sqrt(2.0)
-    m = l_f + k
-    a = 2 * m * px - 2 * k * py
-    b = 2 * k * px + 2 * m * py
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        c = (px**2 + py**2 + 2 * m * k) / np.sqrt(a**2 + b**2)
-        theta2 = np.arctan2(c, -np.sqrt(1 - c**2)) - np.arctan2(a, b)
-        n1 = px * np.cos(theta2) + py * np.sin(theta2) - l_f - k
-        n2 = -px * np.sin(theta2) + py * np.cos(theta2) + k
-    return float(np.arctan2(n2, n1) + theta2), float(theta2)
-
-
-def rhombus_ik(x: float, y: float, *, l: float, l_g: float, theta_g: float) -> tuple[float, float]:  # noqa: E741
-    """Eq. 21 generalised to any theta_g: (theta_a, theta_b) [rad, unwrapped] of one rhombus.
-
-    The point (x, y) = l u(theta_a) + l u(theta_b) + l_g u(theta_b - theta_g), with u(a) = (cos a,
-    sin a); m = l + l_g cos(theta_g) and k = l_g sin(theta_g) replace eq. 21's l_f + l_fg/sqrt 2 and
-    l_fg/sqrt 2, and m^2 + k^2 - l^2 replaces its 2 m k (equal only at 45 deg). The branch is the
-    thesis's (the parallelogram with theta_a < theta_b hanging below the pivot).
-
-    Raises:
-        UnreachableError: (x, y) is outside the annulus the rhombus reaches (with the distance in mm).
-        InputError: not finite numbers, or a non-positive length.
-    """
-    x, y = _offset(x, "x"), _offset(y, "y")
-    l, l_g, theta_g = _length(l, "l"), _length(l_g, "l_g"), _angle(theta_g, "theta_g")  # noqa: E741
-    k = l_g * np.sin(theta_g)
-    m = l + l_g * np.cos(theta_g)
-    radius, reach = math.hypot(x, y), math.hypot(m, k)
-    gap = max(radius - (reach + l), (reach - l) - radius)
-    if gap > 0.0:  # outside the annulus (checked first: no squares of huge coordinates)
-        raise UnreachableError(
-            f"point at {radius * 1e3:.3f} mm from the pivot is {gap * 1e3:.3f} mm outside the rhombus annulus",
-            excess=gap,
-            unit="m",
-        )
-    a = 2 * m * x - 2 * k * y
-    b = 2 * k * x + 2 * m * y
-    norm = float(np.hypot(a, b))
-    c = (x**2 + y**2 + m**2 + k**2 - l**2) / norm if norm > 0 else np.inf  # = eq. 21's 2 m k at 45 deg
-    if abs(c) > 1.0:
-        outside = max(gap, 0.0)
-        raise UnreachableError(
-            f"point at {radius * 1e3:.3f} mm from the pivot is {outside * 1e3:.3f} mm outside the rhombus annulus",
-            excess=outside,
-            unit="m",
-        )
-    theta_b = np.arctan2(c, -np.sqrt(1 - c**2)) - np.arctan2(a, b)
-    n1 = x * np.cos(theta_b) + y * np.sin(theta_b) - m
-    n2 = -x * np.sin(theta_b) + y * np.cos(theta_b) + k
-    return float(np.arctan2(n2, n1) + theta_b), float(theta_b)
-
-
-def front_stage_ik(p_f: FloatArray, *, l_f: float, l_fg: float, theta_g: float) -> tuple[float, float]:
-    """Thesis eq. 21, for any theta_g (:func:`rhombus_ik`): (theta1, theta2) [rad, unwrapped]."""
-    x, y = _planar_point(p_f)
-    return rhombus_ik(x, y, l=l_f, l_g=l_fg, theta_g=theta_g)
-
-
-def _planar_point(p_f: FloatArray) -> tuple[float, float]:
-    """(x, y) of an in-plane point given as (x, y) or (x, y, z) [m]."""
-    array = np.asarray(p_f) if not isinstance(p_f, (str, bytes)) else np.zeros(0)
-    size = 3 if array.shape == (3,) else 2
-    point = finite_vector(p_f, size, "p_f")
-    return float(point[0]), float(point[1])
-
-
-def back_stage_ik_as_printed(p_b: FloatArray, *, l_b: float, l_bg: float, d_bg: float) -> tuple[float, float, float]:
-    """Thesis eq. 23 as printed: (theta3, theta4, theta5) [rad] from p_b in {B} [m].
-
-    l_bo is not defined in the thesis: it is d_bg (eq. 13). The printed denominator of c_3 and s_3,
-    p_by^2 + l_bo^2, should be y_ee^2 + l_bo^2 (= p_by^2 + p_bz^2); both are positive, so atan2
-    gives the same theta3 and the slip is harmless. Like eq. 21, it assumes theta_g = 45 deg.
-    """
-    px, py, pz = finite_vector(p_b, 3, "p_b")  # numpy scalars: overflow gives inf, then NaN, as printed
-    l_b, l_bg, d_bg = _length(l_b, "l_b"), _length(l_bg, "l_bg"), _offset(d_bg, "d_bg")
-    with np.errstate(invalid="ignore", over="ignore"):
-        y_ee = -np.sqrt(py**2 + pz**2 - d_bg**2)
-    if not np.isfinite(y_ee):  # out of reach: NaN, as the printed formula gives
-        return math.nan, math.nan, math.nan
-    with np.errstate(invalid="ignore", over="ignore"):
-        c3 = (py * y_ee + pz * d_bg) / (py**2 + d_bg**2)
-        s3 = (-py * d_bg + pz * y_ee) / (py**2 + d_bg**2)
-    theta4, theta5 = front_stage_ik_as_printed(np.array([px, y_ee]), l_f=l_b, l_fg=l_bg)
-    return float(np.arctan2(s3, c3)), theta4, theta5
-
-
-def back_stage_ik(
-    p_b: FloatArray, *, l_b: float, l_bg: float, d_bg: float, theta_g: float
-) -> tuple[float, float, float]:
-    """Thesis eq. 23 corrected (denominator y_ee^2 + d_bg^2) and for any theta_g.
-
-    Raises:
-        UnreachableError: p_b is closer to the axis-3 line than d_bg, or outside the rhombus annulus.
-        InputError: malformed input.
-    """
-    px, py, pz = (float(v) for v in finite_vector(p_b, 3, "p_b"))
-    d_bg = _offset(d_bg, "d_bg")
-    height = math.hypot(py, pz)
-    if height < abs(d_bg):
-        raise UnreachableError(
-            f"point is {(abs(d_bg) - height) * 1e3:.3f} mm inside the d_bg cylinder about axis 3",
-            stage="back",
-            excess=abs(d_bg) - height,
-            unit="m",
-        )
-    y_ee = -math.sqrt(height - abs(d_bg)) * math.sqrt(height + abs(d_bg))  # the stage hangs below its pivot
-    theta4, theta5 = rhombus_ik(px, y_ee, l=l_b, l_g=l_bg, theta_g=theta_g)
-    denominator = y_ee**2 + d_bg**2
-    theta3 = np.arctan2((-py * d_bg + pz * y_ee) / denominator, (py * y_ee + pz * d_bg) / denominator)
-    return float(theta3), theta4, theta5
-
-
-def wrap_angle(angle: float, lower: float) -> float:
-    """``angle`` shifted by whole turns into [lower, lower + 2 pi) [rad] (the rule of
-    :func:`obr_pin.limits.wrap_angle`, with its arguments checked)."""
-    return float(limits.wrap_angle(_angle(angle, "angle"), _angle(lower, "lower")))
-
-
-def inverse_kinematics(tip: npt.ArrayLike, direction: npt.ArrayLike, geometry: StageGeometry) -> FloatArray:
-    """Thesis eqs. 18-23 (corrected forms), zero mounting offset (r_s = r_n): theta (5,) [rad].
-
-    Stage angles are wrapped to [pi, 3 pi) for axes 1, 2, 4, 5 (the stages hang below their pivots)
-    and to (-pi, pi] for axis 3. Joint limits are not checked (``Robot.inverse_kinematics`` does).
-
-    Raises:
-        InputError: tip or direction not three finite numbers, or direction not a unit vector.
-        UnreachableError: a stage cannot reach its point (the message says which and by how much),
-            or the needle is parallel to the front plane.
-    """
-    tip, direction = _vector3(tip, "tip"), unit_vector(direction, "direction")
-    g = {name: _symbol(geometry, name) for name in ("l_f", "l_fg", "l_b", "l_bg", "d_bg", "theta_g", "l_s", "l_n")}
-    p_m = mount_point_from_tip(tip, direction, g["l_n"])  # eq. 18
-    p_f_front, _ = front_point_on_needle_line(p_m, direction, geometry)  # eqs. 19-20
-    try:
-        theta1, theta2 = front_stage_ik(p_f_front, l_f=g["l_f"], l_fg=g["l_fg"], theta_g=g["theta_g"])
-    except UnreachableError as error:
-        raise UnreachableError(f"front stage: {error}", stage="front", excess=error.excess, unit="m") from None
-    p_b = p_m - g["l_s"] * direction  # eq. 22 with r_s = r_n
-    try:
-        theta3, theta4, theta5 = back_stage_ik(p_b, l_b=g["l_b"], l_bg=g["l_bg"], d_bg=g["d_bg"], theta_g=g["theta_g"])
-    except UnreachableError as error:
-        raise UnreachableError(f"back stage: {error}", stage="back", excess=error.excess, unit="m") from None
-    return np.array(
-        [
-            wrap_angle(theta1, np.pi),
-            wrap_angle(theta2, np.pi),
-            theta3,
-            wrap_angle(theta4, np.pi),
-            wrap_angle(theta5, np.pi),
-        ]
-    )
-
-
-def _vector3(value: npt.ArrayLike, name: str) -> FloatArray:
-    return finite_vector(value, 3, name)
