@@ -49,10 +49,11 @@ import numpy.typing as npt
 from obr_pin.control._kernels import clip_mask
 from obr_pin.control._safety_kernels import encoder_screen, watch_screen
 from obr_pin.control.belief import Belief
-from obr_pin.control.references import PHASES, InsertionTarget, Trajectory
+from obr_pin.control.references import InsertionTarget, Trajectory
 from obr_pin.control.retraction import LEVER, PEAK_OVER_MEAN, Retraction
+from obr_pin.control.safety_path import check_path
 from obr_pin.control.safety_stop import SafetyStop
-from obr_pin.errors import InputError, ObrPinError, UnsafeReferenceError
+from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.protocol import Controller, Event
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.sim.actuators import MOTOR_ROTOR_INERTIA, AmplifierLimits
@@ -156,45 +157,9 @@ class SafetySupervisor:
         inserted (:class:`~obr_pin.errors.UnsafeReferenceError`), before any motion. The entry is
         the supervisor's ``target``'s, else the path's first insertion sample; inserted means past
         the entry and within ``tip_error`` of the needle line."""
-        if not isinstance(trajectory, Trajectory):
-            raise InputError(f"trajectory must be a references.Trajectory, not {type(trajectory).__name__}")
-        if self.target is not None:
-            entry, direction = self.target.entry, self.target.direction
-        else:
-            inserting = np.flatnonzero(trajectory.phase == PHASES.index("insert"))
-            if not inserting.size:
-                return
-            entry, direction = trajectory.tip[inserting[0]], trajectory.direction[inserting[0]]
-        offset = trajectory.tip - entry
-        depth = offset @ direction
-        # in the tissue: past the entry and on the needle line (off it by more than the watchdog's
-        # tip error the needle is not in: an approach from home passes the entry's plane off the line)
-        lateral = np.linalg.norm(offset - np.outer(depth, direction), axis=1)
-        depth = np.where(lateral <= self.tip_error, depth, -np.inf)
-        deepest = int(np.argmax(depth))
-        if depth[deepest] > self.max_depth * (1 + 1e-9):
-            raise UnsafeReferenceError(
-                f"the path goes {depth[deepest] * 1e3:.1f} mm past the entry at t = {trajectory.t[deepest]:.3f} s; "
-                f"the limit is {self.max_depth * 1e3:.1f} mm",
-                limit="depth",
-                value=float(depth[deepest]),
-                bound=self.max_depth,
-                t=float(trajectory.t[deepest]),
-            )
-        speed = np.linalg.norm(np.diff(trajectory.tip, axis=0), axis=1) / trajectory.period
-        inside = (depth[1:] > 0.0) & (depth[:-1] > 0.0)
-        if np.any(inside):
-            fastest = int(np.argmax(np.where(inside, speed, 0.0)))
-            # the path's samples are exact; 1 % allows the finite difference of a min-jerk peak
-            if speed[fastest] > self.max_speed * 1.01:
-                raise UnsafeReferenceError(
-                    f"the needle moves at {speed[fastest] * 1e3:.2f} mm/s inside the tissue at t = "
-                    f"{trajectory.t[fastest]:.3f} s; the limit is {self.max_speed * 1e3:.2f} mm/s",
-                    limit="speed",
-                    value=float(speed[fastest]),
-                    bound=self.max_speed,
-                    t=float(trajectory.t[fastest]),
-                )
+        check_path(
+            trajectory, self.target, max_depth=self.max_depth, max_speed=self.max_speed, tip_error=self.tip_error
+        )
 
     def check_stability(self, theta: npt.ArrayLike | None = None) -> float:
         """The wrapped controller's :meth:`check_stability` (NaN if it has none)."""
