@@ -4,7 +4,7 @@ A 1 kHz law does a dozen element-wise operations on 5-vectors a tick; as numpy c
 about a microsecond of dispatch, together more than the model's dynamics call itself. These
 kernels do the same arithmetic in one call each, in the order the laws' docstrings write it (the
 results equal numpy's to rounding: sums of five products in a different order).
-``benchmarks/control.py`` times the ticks built on them.
+``benchmarks/controllers.py`` times the ticks built on them.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ Then each controller drives ``Plant(as_built(seed=0))`` along the same move for 
 robot time: the real-time factor is robot time over CPU time of the whole run (plant, controller,
 recording).
 
-Run:  python benchmarks/control.py [--ticks 500] [--repeat 5] [--seconds 2] [--quick]
+Run:  python benchmarks/controllers.py [--ticks 500] [--repeat 5] [--seconds 2] [--quick]
 """
 
 from __future__ import annotations
