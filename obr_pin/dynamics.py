@@ -122,9 +122,12 @@ class RobotDynamics:
         result = ActuatedTerms(np.empty((count, n, n)), np.empty((count, n)), np.empty((count, n)))
         compiled = self._completion.compiled
         thetas, dthetas = np.ascontiguousarray(thetas), np.ascontiguousarray(dthetas)
+        completion = self._completion
         for i in range(count):
             try:
-                q = self._completion.close(thetas[i], checked, with_basis=True)
+                q = completion.close_fast(thetas[i], checked)
+                if q is None:
+                    q = completion.close(thetas[i], checked, with_basis=True)
             except ObrPinError as error:
                 error.args = (f"state {i}: {error}",)
                 raise
