@@ -175,6 +175,9 @@ def _run_distributed(
                 batch = finished.next_batch(block=False)
                 if not batch:
                     if without_workers.expired():
+                        for future in finished.next_batch(block=False):  # finished meanwhile: kept
+                            _collect(unfinished.pop(future), future, results, errors)
+                            bar.update(1)
                         _abandon(unfinished.values(), errors, bar)
                         client.cancel(list(unfinished))
                         return
@@ -219,7 +222,7 @@ def _abandon(jobs: Iterable[Job], errors: list[TaskError], bar: Any) -> None:
 
 class _WorkerWatch:
     """Whether ``client``'s cluster has been without any worker for :data:`NO_WORKER_TIMEOUT` s
-    (asked at most once a second)."""
+    (asked at most once a second, and always before saying so)."""
 
     def __init__(self, client: Any) -> None:
         self.client = client
@@ -228,9 +231,10 @@ class _WorkerWatch:
 
     def expired(self) -> bool:
         now = time.monotonic()
-        if now - self.asked < 1.0:
-            return self.since is not None and now - self.since > NO_WORKER_TIMEOUT
-        self.asked = now
+        overdue = self.since is not None and now - self.since > NO_WORKER_TIMEOUT
+        if now - self.asked < 1.0 and not overdue:
+            return False
+        self.asked = now  # asked again before a verdict of "expired": a worker may have joined
         if self.client.scheduler_info().get("workers"):
             self.since = None
             return False

@@ -174,9 +174,9 @@ def run_job(
             default: with ``"dynamics"``.
         log: called with a line per stage (default: the module logger).
         workers: processes for the controller runs, this one included (default: the usable cores;
-            1: every run in this process). The design-belief runs start in a worker while this
-            process calibrates and identifies; the calibrated runs are shared
-            (:mod:`obr_pin.workflow.insertion_pool`). The results do not depend on it.
+            1: every run in this process). The design-belief runs go to the workers while this
+            process calibrates and identifies; the calibrated runs are split between them and this
+            process (:mod:`obr_pin.workflow.insertion_pool`). The results do not depend on it.
 
     Returns:
         The job; ``report`` is ``{"seed", "path", "calibration", "identification", "controllers":
@@ -225,8 +225,9 @@ def run_job(
             seed, params, directory, calibration, method, identified_gravity, line, settings, progress, say
         )
         keys = [("design", name) for name in plain_names] + [("calibrated", name) for name in controllers]
-        for name in controllers:
-            pool.submit(("calibrated", name), name, params, seed, job.belief, job.trajectory, target)
+        pool.share(
+            [(("calibrated", name), (name, params, seed, job.belief, job.trajectory, target)) for name in controllers]
+        )
         runs = pool.gather(keys)
     timings = job.report["timings_s"]
     for name in controllers:

@@ -2,16 +2,20 @@
 
 A job runs each controller twice (on its calibrated belief, and on the design belief for
 ``true_tip_rms_uncalibrated_mm``), every run on a fresh seeded plant: independent tasks. The
-design-belief runs need no calibration, so a worker starts them while this process calibrates and
-identifies; the calibrated runs are then shared: all are queued for the workers, which take them
-from the front, while this process takes back those no worker has begun from the back
-(``Future.cancel`` succeeds only on a task not yet handed to a worker) and runs them itself. With
-``size=0`` every run is done here.
+design-belief runs need no calibration, so the workers take them while this process calibrates
+and identifies (:meth:`RunPool.submit`); the calibrated runs are then split (:meth:`RunPool.share`):
+the first ``floor(N W / (W + 1))`` of N go to the W workers, the rest are done here. A split fixed
+in advance, not a shared queue: no queued run is ever cancelled or taken back (CPython 3.11's
+process pool can hang at exit when a worker dies after a cancellation, gh-107219). With no workers
+every run is done here.
 
 Workers are ``spawn``-ed (the same on Linux, macOS and Windows: nothing of this process's state is
-forked), their numerical libraries limited to one thread; a worker that dies makes the pool fall
-back to running the rest here. A run's results are the same in either process: the plant is
-seeded, the laws are the same code.
+forked), their numerical libraries limited to one thread. A worker that dies breaks the pool (so
+does a script calling the job without an ``if __name__ == "__main__":`` guard: its workers re-run
+it and stop): the runs not finished by then are done here, the finished ones kept; a daemonic
+process (e.g. a campaign's worker) gets no workers. An exception in a run, or an interrupt, stops
+the workers at once. A run's results are the same in either process: the plant is seeded, the
+laws are the same code.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import time
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from types import TracebackType
@@ -52,67 +56,100 @@ class RunPool:
     """Controller runs on ``size`` worker processes and this one (module docstring).
 
     Args:
-        size: worker processes (0: every run here).
+        size: worker processes (0: every run here; a daemonic process gets none).
         progress: progress bars for the runs done here (workers show none).
+        task: what a run is, ``task(*arguments, progress=...)`` -> (result, seconds); a picklable
+            top-level function (default :func:`timed_run`).
 
     Raises:
         InputError: size not an integer in [0, 64].
     """
 
-    def __init__(self, size: int, *, progress: bool) -> None:
+    def __init__(self, size: int, *, progress: bool, task: Callable[..., Any] = timed_run) -> None:
         if isinstance(size, bool) or not isinstance(size, int) or not 0 <= size <= 64:
             raise InputError(f"the pool's size must be an integer in [0, 64], not {size!r}")
+        if size and multiprocessing.current_process().daemon:
+            size = 0  # a daemonic process may not have children
+        self.size = size
         self.progress = progress
-        self._futures: dict[Hashable, Future[tuple[ControllerRun, float]]] = {}
+        self.task = task
+        self._futures: dict[Hashable, Future[Any]] = {}
         self._arguments: dict[Hashable, tuple[Any, ...]] = {}
         self._executor: ProcessPoolExecutor | None = None
+        self._broken = False
         if size:
             context = multiprocessing.get_context("spawn")
             self._executor = ProcessPoolExecutor(max_workers=size, mp_context=context, initializer=_one_thread)
 
     def submit(self, key: Hashable, *arguments: Any) -> None:
-        """Queue the run ``run_controller(*arguments)`` under ``key``."""
+        """Queue the run ``run_controller(*arguments)`` under ``key`` for the workers (done here
+        without any)."""
         self._arguments[key] = arguments
-        if self._executor is not None:
-            try:
-                self._futures[key] = self._executor.submit(timed_run, *arguments)
-            except BrokenProcessPool:
-                self._broken()
+        if self._executor is None or self._broken:
+            return
+        try:
+            self._futures[key] = self._executor.submit(self.task, *arguments)
+        except (BrokenProcessPool, RuntimeError, OSError) as error:  # the pool cannot start or has died
+            self._fail(error)
 
-    def gather(self, keys: Sequence[Hashable]) -> dict[Hashable, tuple[ControllerRun, float]]:
-        """The runs under ``keys`` with their wall times [s]. This process takes the runs no worker
-        has begun, from the back of ``keys`` (the workers go from the front), then waits for the rest."""
-        done: dict[Hashable, tuple[ControllerRun, float]] = {}
-        for key in reversed(keys) if self._executor is not None else keys:
-            future = self._futures.get(key)
-            if future is None or future.cancel():
-                self._futures.pop(key, None)
-                done[key] = timed_run(*self._arguments[key], progress=self.progress)
+    def share(self, runs: Sequence[tuple[Hashable, tuple[Any, ...]]]) -> None:
+        """Queue ``runs`` ((key, arguments) pairs): the first ``floor(N W / (W + 1))`` for the W
+        workers, the rest for this process (done in :meth:`gather`)."""
+        workers = 0 if self._executor is None or self._broken else self.size
+        theirs = len(runs) * workers // (workers + 1)
+        for index, (key, arguments) in enumerate(runs):
+            if index < theirs:
+                self.submit(key, *arguments)
+            else:
+                self._arguments[key] = arguments
+
+    def gather(self, keys: Sequence[Hashable]) -> dict[Hashable, Any]:
+        """The runs under ``keys`` with their wall times [s]: this process does its own share first,
+        from the back, then takes the workers' results (a run a dead worker did not finish is done
+        here). A run's exception is raised here."""
+        done: dict[Hashable, Any] = {}
+        for key in reversed(keys):
+            if key not in self._futures:
+                done[key] = self.task(*self._arguments[key], progress=self.progress)
         for key in keys:
             if key in done:
                 continue
-            future = self._futures.pop(key, None)
-            if future is not None:
-                try:
-                    done[key] = future.result()
-                    continue
-                except BrokenProcessPool:
-                    self._broken()
-            done[key] = timed_run(*self._arguments[key], progress=self.progress)
+            try:
+                done[key] = self._futures.pop(key).result()
+            except BrokenProcessPool as error:
+                self._fail(error)
+                done[key] = self.task(*self._arguments[key], progress=self.progress)
         for key in keys:
             self._arguments.pop(key, None)
         return {key: done[key] for key in keys}
 
-    def _broken(self) -> None:
-        _LOG.warning("a worker process of the insertion job died: the remaining runs are done in this process")
-        self.close()
+    def _fail(self, error: BaseException) -> None:
+        if not self._broken:
+            _LOG.warning(
+                "the insertion job's worker processes failed (%s: %s); the remaining runs are done in this "
+                "process (a script that runs the job with workers must do it under "
+                "`if __name__ == '__main__':`)",
+                type(error).__name__,
+                error,
+            )
+        self._broken = True
 
-    def close(self) -> None:
-        """Stop the workers (runs not begun are dropped)."""
-        if self._executor is not None:
-            self._executor.shutdown(wait=True, cancel_futures=True)
-            self._executor = None
-            self._futures.clear()
+    def close(self, *, terminate: bool = False) -> None:
+        """Stop the workers: after their runs, or with ``terminate`` at once (an error, an interrupt)."""
+        executor, self._executor = self._executor, None
+        if executor is None:
+            return
+        if terminate:
+            # no public way to stop a running task before Python 3.14: end the worker processes
+            processes = list((getattr(executor, "_processes", None) or {}).values())
+            for process in processes:
+                process.terminate()
+            executor.shutdown(wait=False)
+            for process in processes:
+                process.join(timeout=10.0)
+        else:
+            executor.shutdown(wait=True)
+        self._futures.clear()
 
     def __enter__(self) -> RunPool:
         return self
@@ -120,4 +157,4 @@ class RunPool:
     def __exit__(
         self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
     ) -> None:
-        self.close()
+        self.close(terminate=kind is not None)
