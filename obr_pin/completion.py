@@ -156,7 +156,7 @@ class Completion:
         if same(self._last_theta, theta):
             return None
         q = self._neutral.copy()
-        status, _ = ck.seed(theta, *self._seed_head, check_limits, *self._seed_tail, q)
+        status, _ = self._run_seed(theta, check_limits, q)
         if status != ck.OK or not all_finite(q) or not self.compiled.closes(q):
             return None
         self.check_passive(q, check_limits)
@@ -164,26 +164,7 @@ class Completion:
         return q
 
     def _run_seed(self, theta: FloatArray, check_limits: bool, q: FloatArray) -> tuple[int, int]:
-        layout, limits = self.layout, self.layout.limits
-        return ck.seed(
-            theta,
-            self._geometry,
-            self.rotation_front,
-            self.origin_front,
-            self._mounting,
-            layout.v_axes,
-            layout.rhombus_a,
-            layout.rhombus_b,
-            layout.v_passive4,
-            layout.v_passive3,
-            layout.v_needle,
-            check_limits,
-            self._lower,
-            self._upper,
-            limits.opening_min,
-            limits.opening_max,
-            q,
-        )
+        return ck.seed(theta, *self._seed_head, check_limits, *self._seed_tail, q)
 
     def complete(self, theta: npt.ArrayLike, check_limits: bool) -> Completed:
         """The closed configuration and the reported points at ``theta`` (n,) [rad] (cached).
@@ -223,8 +204,13 @@ class Completion:
         """The closed q (nq,) for a validated ``theta`` (no cache): the step of :meth:`complete` and
         of the dynamics. Afterwards the compiled closure's data holds the placements of q and the
         reported frames are in this object's buffers; with ``with_basis`` also G (one
-        ``computeJointJacobians`` checks the residual and forms G), else one ``forwardKinematics``
-        and one compiled call check the residual and the passive limits and place the frames."""
+        ``computeJointJacobians`` checks the residual and forms G, first on :meth:`close_fast`'s lean
+        path), else one ``forwardKinematics`` and one compiled call check the residual and the
+        passive limits and place the frames."""
+        if with_basis:
+            fast = self.close_fast(theta, check_limits)  # the usual path, lean
+            if fast is not None:
+                return fast
         if same(self._last_theta, theta) and (self._last_checked or not check_limits):
             q = self._last_q.copy()  # the last pose again (a controller holding still)
             if with_basis:

@@ -67,8 +67,7 @@ class RobotDynamics:
         if cached is not None:
             completion.closed(cached.q)
             return cached.q
-        q = completion.close_fast(theta, checked)
-        return q if q is not None else completion.close(theta, checked, with_basis=True)
+        return completion.close(theta, checked, with_basis=True)
 
     # ------------------------------------------------------------------ one call
     def dynamics(
@@ -125,9 +124,7 @@ class RobotDynamics:
         completion = self._completion
         for i in range(count):
             try:
-                q = completion.close_fast(thetas[i], checked)
-                if q is None:
-                    q = completion.close(thetas[i], checked, with_basis=True)
+                q = completion.close(thetas[i], checked, with_basis=True)
             except ObrPinError as error:
                 error.args = (f"state {i}: {error}",)
                 raise

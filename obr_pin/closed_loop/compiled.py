@@ -94,7 +94,7 @@ class CompiledClosure:
         self._torque = np.zeros(na)
         self._no_acceleration = np.zeros(na)
         self._closed_at = np.full(self.model.nq, np.nan)  # the q that basis/factored belong to
-        # the closure kernel's arrays, bound once for closes() (the same objects polish() passes)
+        # the closure kernel's arrays, bound once (polish() and closes() pass them)
         self._closure_head = (
             self.views.placements,
             self._jacobian,
@@ -164,20 +164,7 @@ class CompiledClosure:
             pin.computeJointJacobians(model, data, q)
             self.views.refresh()
             status, largest, ratio = kernels.closure(
-                self.views.placements,
-                self._jacobian,
-                self._masks,
-                *self._layout,
-                loop.actuated,
-                loop.passive,
-                self.tolerance,
-                loop.singular_tolerance,
-                self.residual,
-                self.constraint_jacobian,
-                self._factored,
-                self._tau,
-                self.basis,
-                self._step,
+                *self._closure_head, self.tolerance, loop.singular_tolerance, *self._closure_tail
             )
             if status == kernels.NOT_FINITE:
                 raise InputError(
