@@ -179,6 +179,7 @@ def expand(arguments: Mapping[str, str]) -> str:
     return _expand(str(path), path.stat().st_mtime_ns, tuple(sorted((str(k), str(v)) for k, v in arguments.items())))
 
 
+# chosen: a job's distinct models (plant, beliefs, design) are a handful; 64 URDFs of ~30 kB: ~2 MB
 @lru_cache(maxsize=64)
 def _expand(path: str, modified: int, arguments: tuple[tuple[str, str], ...]) -> str:
     import xacro  # imported here: it is slow to import and only needed to build a model

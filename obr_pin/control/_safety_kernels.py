@@ -92,24 +92,20 @@ def watch_screen(
     for i in range(n):
         error[i] = theta[i] - stretch[i] - theta_ref[i]
         worst = max(worst, abs(error[i]))
-    squared = 0.0
-    for r in range(3):
-        total = 0.0
-        for i in range(n):
-            total += jacobian[r, i] * error[i]
-        squared += total * total
-    size = math.sqrt(squared)
+    tip = np.empty(3)
+    _tip_rows(jacobian, error, tip)
+    size = math.sqrt(tip[0] ** 2 + tip[1] ** 2 + tip[2] ** 2)
     if worst > axis_error or size > tip_error:
         return False, size
     if not has_target:
         return True, size
+    for i in range(n):
+        error[i] = theta_ref[i] - pose_cached[i]  # reused: the reference's change since the refresh
     offset = np.empty(3)
+    _tip_rows(jacobian, error, offset)
     depth = 0.0
     for r in range(3):
-        total = tip_cached[r]
-        for i in range(n):
-            total += jacobian[r, i] * (theta_ref[i] - pose_cached[i])
-        offset[r] = total - entry[r]
+        offset[r] += tip_cached[r] - entry[r]
         depth += offset[r] * direction[r]
     off_line = 0.0
     for r in range(3):
@@ -119,12 +115,17 @@ def watch_screen(
     if depth > max_depth * 1.01:
         return False, size
     if depth > 0.0 and has_rate:
-        speed = 0.0
-        for r in range(3):
-            total = 0.0
-            for i in range(n):
-                total += jacobian[r, i] * dtheta_ref[i]
-            speed += total * total
-        if math.sqrt(speed) > max_speed * 1.01:
+        _tip_rows(jacobian, dtheta_ref, tip)
+        if math.sqrt(tip[0] ** 2 + tip[1] ** 2 + tip[2] ** 2) > max_speed * 1.01:
             return False, size
     return True, size
+
+
+@_jit
+def _tip_rows(jacobian: FloatArray, vector: FloatArray, out: FloatArray) -> None:
+    """out (3,) = J[:3] vector: the needle tip's rows of the (6, n) Jacobian times ``vector`` (n,)."""
+    for r in range(3):
+        total = 0.0
+        for i in range(vector.shape[0]):
+            total += jacobian[r, i] * vector[i]
+        out[r] = total

@@ -43,8 +43,11 @@ WORKER_ENVIRONMENT = {
 SERIAL = "serial"
 #: [s] a cluster without any worker this long ends the campaign: its unfinished jobs are reported
 #: (``NoWorkerError``) instead of waiting for workers that will not come (dead or never started).
+#: Chosen: a nanny restarts a dead worker within seconds and a cluster's workers join within a
+#: minute of its start; 120 s leaves room for both on a loaded machine.
 NO_WORKER_TIMEOUT = 120.0
-#: [s] how often the results are looked for while none is ready.
+#: [s] how often the results are looked for while none is ready. Chosen: small against a task
+#: (seconds to minutes: an experiment or a seed), negligible CPU (a queue check).
 POLL_INTERVAL = 0.05
 
 
@@ -232,7 +235,7 @@ class _WorkerWatch:
     def expired(self) -> bool:
         now = time.monotonic()
         overdue = self.since is not None and now - self.since > NO_WORKER_TIMEOUT
-        if now - self.asked < 1.0 and not overdue:
+        if now - self.asked < 1.0 and not overdue:  # chosen: a scheduler call at most once a second
             return False
         self.asked = now  # asked again before a verdict of "expired": a worker may have joined
         if self.client.scheduler_info().get("workers"):

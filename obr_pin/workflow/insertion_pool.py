@@ -146,7 +146,7 @@ class RunPool:
                 process.terminate()
             executor.shutdown(wait=False)
             for process in processes:
-                process.join(timeout=10.0)
+                process.join(timeout=10.0)  # chosen: SIGTERM ends a worker in well under a second
         else:
             executor.shutdown(wait=True)
         self._futures.clear()
