@@ -74,14 +74,13 @@ def computed_torque_command(
     has_friction: bool,
     limit: FloatArray,
     feed_forward: FloatArray,
-    error: FloatArray,
     command: FloatArray,
     clipped: BoolArray,
 ) -> bool:
     """Eq. 48 on the links, then through the gear, with the friction law at the demanded speed:
     feed_forward = M ddtheta_ref + h - G_model + gravity [N m, link side] (h holds G_model: the
-    law's gravity may be the identified one), error = target - theta [rad], command = r
-    (feed_forward + Kp error + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda error) / r)
+    law's gravity may be the identified one), with e = target - theta [rad], command = r
+    (feed_forward + Kp e + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda e) / r)
     [N m, motor side] (F only ``has_friction``); ``clipped`` marks |command| above ``limit``
     (the caller clips), the return whether any is."""
     n = theta.shape[0]
@@ -93,7 +92,6 @@ def computed_torque_command(
         total += nonlinear[i] - gravity_model[i] + gravity[i]
         feed_forward[i] = total
         e = target[i] - theta[i]
-        error[i] = e
         command[i] = gear_ratio[i] * (total + kp[i] * e + kd[i] * (dtheta_ref[i] - rate[i]))
         demanded[i] = (dtheta_ref[i] + friction_error_rate[i] * e) / gear_ratio[i]
     if has_friction:

@@ -57,7 +57,6 @@ from obr_pin.control._common import (
     check_period,
     checked_inputs,
     dynamics,
-    friction_torque,
     gain_vector,
 )
 from obr_pin.control._kernels import computed_torque_command
@@ -145,7 +144,6 @@ class ComputedTorque(BeliefController):
         super().reset()
         self.filter.reset()
         self._feed_forward = np.zeros(5)
-        self._error = np.zeros(5)
         self._stretch = np.zeros(5)
 
     def feed_forward(self, theta: FloatArray, dtheta: FloatArray, ddtheta: FloatArray) -> FloatArray:
@@ -173,8 +171,7 @@ class ComputedTorque(BeliefController):
         """The command (5,) [N m, motor side]: r (feed-forward at ``at`` = (angles, rates) + Kp
         (target - theta) + Kd (dtheta_ref - rate)), plus the friction law at the demanded speed
         ``with_friction`` (and a law in the belief), clipped (events at the onsets) with ``clip``; the
-        feed-forward is left in ``self._feed_forward``, the error target - theta [rad] in
-        ``self._error`` (one compiled call after the model's)."""
+        feed-forward is left in ``self._feed_forward`` (one compiled call after the model's)."""
         try:
             terms = dynamics(self.belief.robot, *at, out=self._terms)
         except ObrPinError:
@@ -189,7 +186,7 @@ class ComputedTorque(BeliefController):
             mass, nonlinear, model_gravity, gravity, ddtheta, target, theta, dtheta_ref, rate, self.kp, self.kd,
             self.gear_ratio, self.friction_error_rate, self._no_friction if friction is None else friction.packed,
             1.0 if friction is None else friction.regularisation_speed, friction is not None, self.torque_limit,
-            self._feed_forward, self._error, command, clipped,
+            self._feed_forward, command, clipped,
         )  # fmt: skip
         return self._clip(command, clipped, anything) if clip else command
 
@@ -205,14 +202,6 @@ class ComputedTorque(BeliefController):
         except ObrPinError:
             pass
         return theta_ref + self._stretch
-
-    def friction_feed_forward(self, dtheta_ref: FloatArray, error: FloatArray | None = None) -> FloatArray:
-        """F((dtheta_ref + lambda e) / r) (5,) [N m, motor side] for the reference rate [rad/s] and the
-        motor-reading error e [rad, link side] (None: 0); zero without a friction law."""
-        if self.friction is None:
-            return self._zero
-        demanded = dtheta_ref if error is None else dtheta_ref + self.friction_error_rate * error
-        return friction_torque(self.friction, demanded / self.gear_ratio)
 
     def update(self, t: float, measurement: object, reference: object) -> FloatArray:
         """Motor torques (5,) [N m] for the measurement and reference at time t [s]."""
