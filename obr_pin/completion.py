@@ -15,13 +15,14 @@ at one pose (tip, then direction, then Jacobian) cost one completion.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
 from obr_pin import _completion_kernels as ck
+from obr_pin import _fused_kernels as fused
 from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure
 from obr_pin.closed_loop._kernels import all_finite, same
 from obr_pin.errors import (
@@ -37,7 +38,7 @@ from obr_pin.limits import Violation, wrap_angle
 from obr_pin.parameters import ObrParameters
 from obr_pin.validation import finite_vector
 
-__all__ = ["CLOSURE_TOLERANCE", "Completed", "Completion", "joint_limit_error"]
+__all__ = ["CLOSURE_TOLERANCE", "Completed", "Completion", "FusedArguments", "joint_limit_error"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -46,6 +47,16 @@ CLOSURE_TOLERANCE = 1e-13
 #: [rad] a rhombus opening this close to 0 or pi is treated as singular.
 SINGULAR_MARGIN = 1e-6
 _NO_POINT = np.full(3, np.nan)  # a one-stage build has only one end-effector (never returned)
+
+
+class FusedArguments(NamedTuple):
+    """The arguments the fused kernels (:mod:`obr_pin._fused_kernels`) take from a completion, bound once."""
+
+    neutral: FloatArray  # (nq,) the configuration the seed writes into
+    seed_head: tuple[Any, ...]
+    seed_tail: tuple[Any, ...]
+    closure: tuple[Any, ...]  # CompiledClosure.fused_closure
+    passive: tuple[Any, ...]  # slide index (-1: none), needle length [m], gimbal indices, lower, upper [rad]
 
 
 class Completed(NamedTuple):
@@ -135,6 +146,15 @@ class Completion:
             layout.rhombus_b, layout.v_passive4, layout.v_passive3, layout.v_needle,
         )  # fmt: skip
         self._seed_tail = (self._lower, self._upper, layout.limits.opening_min, layout.limits.opening_max)
+        # the usual path in one compiled call where Pinocchio runs in the native shim
+        self.fused: FusedArguments | None = None
+        if self.compiled.native:
+            limits = layout.limits
+            passive = (self._slide_index, float(limits.needle_length), layout.v_gimbals, limits.gimbal_lower,
+                       limits.gimbal_upper)  # fmt: skip
+            self.fused = FusedArguments(
+                self._neutral, self._seed_head, self._seed_tail, self.compiled.fused_closure, passive
+            )
         self._check_seed()
 
     def _check_seed(self) -> None:
@@ -156,6 +176,13 @@ class Completion:
         if same(self._last_theta, theta):
             return None
         q = self._neutral.copy()
+        if self.fused is not None:
+            neutral, seed_head, seed_tail, closure, passive = self.fused
+            if not fused.close_fast(theta, check_limits, neutral, q, seed_head, seed_tail, closure, passive):
+                self.forget_placed()
+                return None
+            self.remember_fused(theta, q, check_limits)
+            return q
         status, _ = self._run_seed(theta, check_limits, q)
         if status != ck.OK or not all_finite(q) or not self.compiled.closes(q):
             return None
@@ -250,6 +277,16 @@ class Completion:
             self._after(q, check_limits)
         self._remember(theta, q, check_limits)
         return q
+
+    def remember_fused(self, theta: FloatArray, q: FloatArray, check_limits: bool) -> None:
+        """After a fused kernel (:mod:`obr_pin._fused_kernels`) closed ``q`` at ``theta`` in the
+        compiled closure's buffers: remember the pair; the frame buffers no longer match the data."""
+        self._placed_at[:] = np.nan
+        self._remember(theta, q, check_limits)
+
+    def forget_placed(self) -> None:
+        """After a fused kernel left the closure's data at another state: the frames must be placed again."""
+        self._placed_at[:] = np.nan
 
     def _remember(self, theta: FloatArray, q: FloatArray, check_limits: bool) -> None:
         self._last_theta[:] = theta

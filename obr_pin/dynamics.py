@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from obr_pin import _fused_kernels as fused_kernels
 from obr_pin.closed_loop.compiled import ActuatedTerms
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.validation import finite_matrix, finite_vector, flag
@@ -53,6 +54,30 @@ class RobotDynamics:
         self._torque = np.zeros(n)
         self._zero = np.zeros(n)
         self._checked_out: ActuatedTerms | None = None  # the last out buffers that passed _check_out
+        self._q_work = np.zeros(self.model.nq)
+
+    def _fused(
+        self, theta: FloatArray, velocity: FloatArray, acceleration: FloatArray | None, checked: bool,
+        out: ActuatedTerms, torque: FloatArray,
+    ) -> bool:  # fmt: skip
+        """One state's closure and dynamics in one compiled call where the native shim runs
+        (:mod:`obr_pin._fused_kernels`): True when it took the usual path (results in ``out`` and
+        ``torque``), False where the Python path must decide (or without the shim)."""
+        completion = self._completion
+        if completion.fused is None:
+            return False
+        neutral, seed_head, seed_tail, closure, passive = completion.fused
+        q = self._q_work
+        done = fused_kernels.state_terms(
+            theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None,
+            checked, neutral, q, seed_head, seed_tail, closure, passive, completion.compiled.fused_terms,
+            out.M, out.h, out.G, torque,
+        )  # fmt: skip
+        if done:
+            completion.remember_fused(theta, q, checked)
+        else:
+            completion.forget_placed()
+        return bool(done)
 
     def _velocity(self, value: npt.ArrayLike, name: str = "dtheta") -> FloatArray:
         return finite_vector(value, len(self.axes), name)
@@ -89,13 +114,17 @@ class RobotDynamics:
             InputError: malformed input, or speeds so large that h overflows float64.
             SingularityError, JointLimitError, NeedleDisengagedError: as :meth:`complete`.
         """
-        q = self._closed(theta, check_limits)
+        checked = flag(check_limits, "check_limits")
+        theta = finite_vector(theta, len(self.axes), "theta")
         velocity = self._velocity(dtheta)
         if out is None:
             out = ActuatedTerms.empty(len(self.axes))
         elif out is not self._checked_out:  # the same buffers again: checked already (a tuple is immutable)
             _check_out(out, len(self.axes))
             self._checked_out = out
+        if self._fused(theta, velocity, None, checked, out, self._torque):
+            return out
+        q = self._closed(theta, checked)
         return self._completion.compiled._terms(q, velocity, None, out, None)
 
     def dynamics_batch(
@@ -122,13 +151,24 @@ class RobotDynamics:
         compiled = self._completion.compiled
         thetas, dthetas = np.ascontiguousarray(thetas), np.ascontiguousarray(dthetas)
         completion = self._completion
-        for i in range(count):
+        i = 0
+        while i < count:
+            if completion.fused is not None:  # the usual path in one compiled loop, up to a state it does not take
+                neutral, seed_head, seed_tail, closure, passive = completion.fused
+                i = fused_kernels.dynamics_batch(
+                    thetas, dthetas, i, checked, neutral, self._q_work, seed_head, seed_tail, closure, passive,
+                    compiled.fused_terms, result.M, result.h, result.G,
+                )  # fmt: skip
+                completion.forget_placed()
+                if i == count:
+                    break
             try:
                 q = completion.close(thetas[i], checked, with_basis=True)
             except ObrPinError as error:
                 error.args = (f"state {i}: {error}",)
                 raise
             compiled._terms(q, dthetas[i], None, ActuatedTerms(result.M[i], result.h[i], result.G[i]), None)
+            i += 1
         return result
 
     # ------------------------------------------------------------------ one quantity each
@@ -168,9 +208,12 @@ class RobotDynamics:
 
         ``motor_torque(tau)`` converts them to the motor shafts.
         """
-        q = self._closed(theta, check_limits)
+        checked = flag(check_limits, "check_limits")
+        theta = finite_vector(theta, len(self.axes), "theta")
         velocity, acceleration = self._velocity(dtheta), self._velocity(ddtheta, "ddtheta")
-        self._completion.compiled._terms(q, velocity, acceleration, self._terms, self._torque)
+        if not self._fused(theta, velocity, acceleration, checked, self._terms, self._torque):
+            q = self._closed(theta, checked)
+            self._completion.compiled._terms(q, velocity, acceleration, self._terms, self._torque)
         return self._torque.copy()
 
     def forward_dynamics(

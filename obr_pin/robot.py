@@ -266,7 +266,7 @@ class Robot(RobotDynamics):
         compiled = self._completion.compiled
         tip, direction = self._jacobians
         needle_jacobians(
-            compiled.data.J,
+            compiled.jacobian,
             self._completion.tip_mask,
             completed.tip,
             completed.direction,

@@ -9,8 +9,11 @@ Per state, two Pinocchio calls and two compiled kernels (:mod:`obr_pin.closed_lo
    acceleration; the kernel forms gamma, the bias (dG/dt) dtheta, M_a, h_a, g_a and tau_a.
 
 No BLAS, no allocation of results when the caller passes ``out`` buffers (:class:`ActuatedTerms`).
-A ``CompiledClosure`` owns its ``pin.Data`` and work buffers: it is not thread-safe (one per thread),
-and the arrays it returns without ``out`` are fresh copies.
+Where the native shim is built (:mod:`obr_pin.closed_loop.native`), the two Pinocchio calls run on
+its copy of the model from inside the kernels (:mod:`obr_pin.closed_loop._native_kernels`): one
+compiled call a step, the same numbers (``tests/test_native.py``); else through the binding.
+A ``CompiledClosure`` owns its Pinocchio data and work buffers: it is not thread-safe (one per
+thread), and the arrays it returns without ``out`` are fresh copies.
 """
 
 from __future__ import annotations
@@ -23,9 +26,11 @@ import pinocchio as pin
 
 from obr_pin.closed_loop import _dynamics_kernels as dynamics_kernels
 from obr_pin.closed_loop import _kernels as kernels
+from obr_pin.closed_loop import _native_kernels as native_kernels
+from obr_pin.closed_loop import native
 from obr_pin.closed_loop._views import DataViews
 from obr_pin.closed_loop.model import ClosedLoopModel
-from obr_pin.errors import ConvergenceError, InputError, SingularityError
+from obr_pin.errors import ConvergenceError, InputError, ModelError, SingularityError
 from obr_pin.validation import count, finite_number, finite_vector
 
 __all__ = ["ActuatedTerms", "CompiledClosure"]
@@ -61,16 +66,30 @@ class CompiledClosure:
     Args:
         loop: the closed-loop model (its constraints, actuated and passive indices).
         tolerance: loop closure tolerance of :meth:`polish` [m, rad] (> 0).
+        use_native: run Pinocchio in the native shim: None where it is available, True requires it,
+            False always through the binding. :attr:`native` says which was taken.
+
+    Raises:
+        ModelError: ``use_native=True`` where the shim is unavailable or cannot hold the model.
     """
 
-    def __init__(self, loop: ClosedLoopModel, *, tolerance: float = 1e-12) -> None:
+    def __init__(self, loop: ClosedLoopModel, *, tolerance: float = 1e-12, use_native: bool | None = None) -> None:
         self.loop = loop
         self.model = loop.model
         self.tolerance = finite_number(tolerance, "tolerance", low=0.0, low_open=True, unit="m or rad")
+        if use_native not in (None, True, False):
+            raise InputError(f"use_native must be None, True or False, not {use_native!r}", argument="use_native")
         self.data = self.model.createData()
-        self.views = DataViews(self.model, self.data)
-        # persistent numpy views of data.J, data.M, data.nle, data.g (allocated once by createData)
-        self._jacobian, self._mass, self._nle, self._gravity = self.data.J, self.data.M, self.data.nle, self.data.g
+        shim = native.native_model(self.model) if use_native is not False else None
+        if use_native and shim is None:
+            raise ModelError(f"the native shim cannot run this model: {native.unavailable_reason() or 'its joints'}")
+        self.native = shim is not None  # whether Pinocchio runs in the native shim
+        self._shim = shim
+        self._handle = shim.handle if shim is not None else 0
+        self.views: DataViews | native.NativeModel = shim if shim is not None else DataViews(self.model, self.data)
+        # persistent numpy views of J, M, nle, g (allocated once)
+        source = shim if shim is not None else self.data
+        self._jacobian, self._mass, self._nle, self._gravity = source.J, source.M, source.nle, source.g
         layout = loop.layout
         self._layout: LayoutArrays = (
             layout.kinds,
@@ -111,13 +130,50 @@ class CompiledClosure:
             self.basis,
             self._step,
         )
+        # the dynamics kernel's leading arrays, bound once (both forms of _terms pass them)
+        # (the native form's nle is rnea's tau at zero acceleration: _native_kernels)
+        self._terms_head = (
+            self.views.placements, self.views.velocities, self.views.accelerations, *self._layout, loop.passive,
+            self._factored, self._tau, self.gamma, self.basis, self.bias, self._mass,
+            shim.tau if shim is not None else self._nle, self._gravity,
+        )  # fmt: skip
         self.steps = 0  # Newton steps taken by polish() since construction (0 on the OBR's closed forms)
 
     # ------------------------------------------------------------------ closure and G
+    @property
+    def jacobian(self) -> FloatArray:
+        """The world joint Jacobian (6, nv) of the last kinematics call (a live view)."""
+        return self._jacobian
+
+    @property
+    def fused_closure(self) -> tuple[object, ...]:
+        """For callers that fuse the closure into their own kernels (native shim only): (handle,
+        the closure kernel's arguments after q, closed_at). A kernel that forms G in these buffers
+        writes its q into ``closed_at`` (NaN when it did not)."""
+        if not self._handle:
+            raise ModelError("fused_closure needs the native shim (this closure runs through the binding)")
+        return (
+            self._handle, *self._closure_head, self.tolerance, self.loop.singular_tolerance, *self._closure_tail,
+            self._closed_at,
+        )  # fmt: skip
+
+    @property
+    def fused_terms(self) -> tuple[tuple[object, ...], FloatArray, FloatArray, FloatArray]:
+        """(the dynamics kernel's leading arguments, then work buffers: the joint velocity (nv,), zero
+        actuated acceleration (na,), torque (na,)), for the callers of :attr:`fused_closure`."""
+        return self._terms_head, self.velocity, self._no_acceleration, self._torque
+
+    def invalidate(self) -> None:
+        """Forget which q G belongs to (after a caller ran the kernels on these buffers itself)."""
+        self._closed_at[:] = np.nan
+
     def forward(self, q: FloatArray) -> None:
         """``pin.forwardKinematics`` at the checked ``q`` (nq,) into :attr:`views` (G not formed)."""
-        pin.forwardKinematics(self.model, self.data, q)
-        self.views.refresh()
+        if self._handle:
+            native.forward_kinematics(self._handle, q)
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+            self.views.refresh()
         self._closed_at[:] = np.nan
 
     @property
@@ -161,11 +217,16 @@ class CompiledClosure:
             )
         loop, model, data = self.loop, self.model, self.data
         for taken in range(max_steps + 1):
-            pin.computeJointJacobians(model, data, q)
-            self.views.refresh()
-            status, largest, ratio = kernels.closure(
-                *self._closure_head, self.tolerance, loop.singular_tolerance, *self._closure_tail
-            )
+            if self._handle:
+                status, largest, ratio = native_kernels.closes(
+                    self._handle, q, *self._closure_head, self.tolerance, loop.singular_tolerance, *self._closure_tail
+                )
+            else:
+                pin.computeJointJacobians(model, data, q)
+                self.views.refresh()
+                status, largest, ratio = kernels.closure(
+                    *self._closure_head, self.tolerance, loop.singular_tolerance, *self._closure_tail
+                )
             if status == kernels.NOT_FINITE:
                 raise InputError(
                     "the loop-closure residual at q is not finite (q is NaN, infinite or too large)", argument="q"
@@ -193,11 +254,16 @@ class CompiledClosure:
         on one ``pin.computeJointJacobians``: then G and the QR are formed at q, as after
         :meth:`polish`. False forms nothing (:meth:`polish` decides then: a Newton step, or the
         errors). The lean first check of the closed-form completion's usual path."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        self.views.refresh()
-        status, _, _ = kernels.closure(
-            *self._closure_head, self.tolerance, self.loop.singular_tolerance, *self._closure_tail
-        )
+        if self._handle:
+            status, _, _ = native_kernels.closes(
+                self._handle, q, *self._closure_head, self.tolerance, self.loop.singular_tolerance, *self._closure_tail
+            )
+        else:
+            pin.computeJointJacobians(self.model, self.data, q)
+            self.views.refresh()
+            status, _, _ = kernels.closure(
+                *self._closure_head, self.tolerance, self.loop.singular_tolerance, *self._closure_tail
+            )
         if status == kernels.CLOSED:
             self._closed_at[:] = q
             return True
@@ -266,32 +332,21 @@ class CompiledClosure:
     ) -> ActuatedTerms:
         """:meth:`terms` for arguments already checked (the Robot's validated fast path)."""
         self._require_closed(q)
-        loop, model, data = self.loop, self.model, self.data
-        kernels.matvec(self.basis, dtheta, self.velocity)
-        pin.computeAllTerms(model, data, q, self.velocity)
-        self.views.refresh()
+        loop = self.loop
         result = out if out is not None else ActuatedTerms.empty(loop.actuated.size)
-        finite = dynamics_kernels.dynamics_terms(
-            self.views.placements,
-            self.views.velocities,
-            self.views.accelerations,
-            *self._layout,
-            loop.passive,
-            self._factored,
-            self._tau,
-            self.gamma,
-            self.basis,
-            self.bias,
-            self._mass,
-            self._nle,
-            self._gravity,
-            ddtheta if ddtheta is not None else self._no_acceleration,
-            ddtheta is not None,
-            result.M,
-            result.h,
-            result.G,
-            torque if torque is not None else self._torque,
-        )
+        acceleration = ddtheta if ddtheta is not None else self._no_acceleration
+        torque_out = torque if torque is not None else self._torque
+        if self._handle:
+            finite = native_kernels.terms(
+                self._handle, q, dtheta, acceleration, ddtheta is not None, self.velocity, self._terms_head,
+                result.M, result.h, result.G, torque_out,
+            )  # fmt: skip
+        else:
+            kernels.matvec(self.basis, dtheta, self.velocity)
+            pin.computeAllTerms(self.model, self.data, q, self.velocity)
+            self.views.refresh()
+            finite = dynamics_kernels.dynamics_terms(*self._terms_head, acceleration, ddtheta is not None,
+                                                     result.M, result.h, result.G, torque_out)  # fmt: skip
         # computeAllTerms recomputed the kinematics and Jacobians at the same q: G and the QR stay valid
         if not finite:
             raise InputError(

@@ -1,0 +1,394 @@
+"""Pinocchio called from compiled code: a model rebuilt in the native shim, its arrays as numpy views.
+
+The closed-loop kernels need Pinocchio once or twice a state (``computeJointJacobians``,
+``computeAllTerms``, ``constraintDynamics``). Through the Python binding each call comes back to
+the interpreter between the compiled steps; the shim (``_shim/shim.cpp``, compiled at install by
+``_shim/build.py``) exposes the same Pinocchio algorithms behind a C ABI, on a model it rebuilds
+from this module's arrays, so a numba loop calls them directly (``numba.types.ExternalFunction``:
+the symbols are bound by name, so the kernels stay in numba's cache).
+
+:class:`NativeModel` rebuilds a ``pin.Model`` of 1-DOF revolute and prismatic joints (types,
+parents, placements, inertias, armature, gravity) and optionally its loop constraints (LOCAL points
+and welds with their Baumgarte gains), then checks its kinematics, Jacobians, M, nle, g, rnea and
+constraint dynamics against the binding's at a random state (to 1e-12 relative). Its arrays are
+live views into the shim's data, in the layouts of :class:`~obr_pin.closed_loop._views.DataViews`.
+
+Where the library is missing (no compiler at install), disabled (``OBR_PIN_NATIVE=0``) or the
+model unsupported, :func:`native_model` returns None and says why in :func:`unavailable_reason`:
+callers run their numba-and-binding form, which gives the same numbers
+(``tests/test_native.py``). A NativeModel is not thread-safe (one per thread, like a pin.Data).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import llvmlite.binding as llvm
+import numba
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+from numba import types
+
+from obr_pin.errors import ModelError
+
+__all__ = [
+    "NativeModel",
+    "all_terms",
+    "available",
+    "constraint_dynamics",
+    "constraints_jacobian",
+    "crba",
+    "forward_kinematics",
+    "gravity",
+    "joint_jacobians",
+    "native_model",
+    "rnea",
+    "unavailable_reason",
+    "velocity_terms",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+LIBRARY = Path(__file__).resolve().parent / "_shim" / "libobr_shim.so"
+#: The shim's ABI version this module speaks (``obr_shim_abi()`` in shim.cpp).
+ABI = 3
+#: Set to ``0`` to run the numba-and-binding form even where the library is built.
+SWITCH = "OBR_PIN_NATIVE"
+_JOINT_TYPES = {
+    "JointModelRX": 0,
+    "JointModelRY": 1,
+    "JointModelRZ": 2,
+    "JointModelRevoluteUnaligned": 3,
+    "JointModelPX": 4,
+    "JointModelPY": 5,
+    "JointModelPZ": 6,
+    "JointModelPrismaticUnaligned": 7,
+}
+_BUILD = "python -m obr_pin.closed_loop._shim.build"
+_AGREEMENT = 1e-12  # relative: the two builds of the same templates differ by rounding only
+# relative, for the constraint dynamics at the check's random state: the loops are open there and
+# the proximal solve amplifies the rounding of the two builds (seen: 1e-11)
+_DYNAMICS_AGREEMENT = 1e-9
+
+_library: ctypes.CDLL | None = None
+_reason: str | None = None
+
+
+def _load() -> ctypes.CDLL | None:
+    """The shim, loaded once (also into LLVM's symbol table, for the numba externals), or None."""
+    global _library, _reason
+    if os.environ.get(SWITCH, "1").strip() == "0":  # read at every call: a process may switch it
+        return None
+    if _library is not None or _reason is not None:
+        return _library
+    if not LIBRARY.is_file():
+        _reason = f"{LIBRARY.name} was not built (no C++ compiler at install?); build it: {_BUILD}"
+        return None
+    try:
+        library = ctypes.CDLL(str(LIBRARY))
+        version = library.obr_shim_abi()
+    except (OSError, AttributeError) as error:
+        _reason = f"{LIBRARY} cannot be loaded: {error}"
+        return None
+    if version != ABI:
+        _reason = f"{LIBRARY} speaks ABI {version}, this module {ABI}: rebuild it ({_BUILD})"
+        return None
+    address, number = ctypes.c_void_p, ctypes.c_int
+    library.obr_shim_new.restype = address
+    library.obr_shim_new.argtypes = [number] + [address] * 7
+    library.obr_shim_free.argtypes = [address]
+    library.obr_shim_add_constraint.restype = number
+    library.obr_shim_add_constraint.argtypes = [address, number, number, number, address, address]
+    library.obr_shim_add_constraint.argtypes += [ctypes.c_double, ctypes.c_double]
+    library.obr_shim_init_constraints.argtypes = [address, ctypes.c_double, ctypes.c_double, number]
+    library.obr_shim_array.restype = address
+    library.obr_shim_array.argtypes = [address, number]
+    library.obr_shim_constraint_array.restype = address
+    library.obr_shim_constraint_array.argtypes = [address, number, number]
+    llvm.load_library_permanently(str(LIBRARY))
+    _library = library
+    return library
+
+
+def available() -> bool:
+    """Whether the native shim is built, loadable and enabled."""
+    return _load() is not None
+
+
+def unavailable_reason() -> str | None:
+    """Why the shim is not used (None when it is available)."""
+    if _load() is None and os.environ.get(SWITCH, "1").strip() == "0":
+        return f"disabled by {SWITCH}=0"
+    return _reason
+
+
+# ---------------------------------------------------------------------------- compiled calls
+# Pointers pass as machine integers (``array.ctypes.data``): the same registers as a double* on
+# the x86-64 and AArch64 C ABIs. Each wrapper takes the arrays, so callers cannot pass a dangling
+# address; the arrays must be C-contiguous float64 of the model's sizes (the callers' buffers are).
+_intp, _void = types.intp, types.void
+_fk: Any = types.ExternalFunction("obr_shim_forward_kinematics", _void(_intp, _intp))
+_jacobians: Any = types.ExternalFunction("obr_shim_joint_jacobians", _void(_intp, _intp))
+_all_terms: Any = types.ExternalFunction("obr_shim_all_terms", _void(_intp, _intp, _intp))
+_rnea: Any = types.ExternalFunction("obr_shim_rnea", _void(_intp, _intp, _intp, _intp))
+_crba: Any = types.ExternalFunction("obr_shim_crba", _void(_intp, _intp))
+_velocity_terms: Any = types.ExternalFunction("obr_shim_velocity_terms", _void(_intp, _intp, _intp))
+_gravity: Any = types.ExternalFunction("obr_shim_gravity", _void(_intp, _intp))
+_dynamics: Any = types.ExternalFunction("obr_shim_constraint_dynamics", _void(_intp, _intp, _intp, _intp))
+_constraints_jacobian: Any = types.ExternalFunction("obr_shim_constraints_jacobian", _void(_intp))
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def forward_kinematics(handle: int, q: FloatArray) -> None:
+    """``pinocchio::forwardKinematics(q)`` on the shim's model (placements)."""
+    _fk(handle, q.ctypes.data)
+
+
+@_jit
+def joint_jacobians(handle: int, q: FloatArray) -> None:
+    """``pinocchio::computeJointJacobians(q)`` (placements and the world joint Jacobian J)."""
+    _jacobians(handle, q.ctypes.data)
+
+
+@_jit
+def all_terms(handle: int, q: FloatArray, v: FloatArray) -> None:
+    """``pinocchio::computeAllTerms(q, v)``: M (symmetric), nle, g, J, placements, joint velocities and
+    accelerations at zero joint acceleration."""
+    _all_terms(handle, q.ctypes.data, v.ctypes.data)
+
+
+@_jit
+def rnea(handle: int, q: FloatArray, v: FloatArray, a: FloatArray) -> None:
+    """``pinocchio::rnea(q, v, a)`` into the ``tau`` view (the joint velocities into ``velocities``)."""
+    _rnea(handle, q.ctypes.data, v.ctypes.data, a.ctypes.data)
+
+
+@_jit
+def velocity_terms(handle: int, q: FloatArray, v: FloatArray) -> None:
+    """At q, whose placements the data holds (after :func:`crba`): ``tau`` = nle(q, v) = C v + g (RNEA
+    at zero acceleration), ``velocities``, and ``accelerations`` at zero joint acceleration without
+    gravity, as ``computeAllTerms`` leaves them."""
+    _velocity_terms(handle, q.ctypes.data, v.ctypes.data)
+
+
+@_jit
+def crba(handle: int, q: FloatArray) -> None:
+    """``pinocchio::crba(q)``, world convention: placements, J, and M (made symmetric)."""
+    _crba(handle, q.ctypes.data)
+
+
+@_jit
+def gravity(handle: int, q: FloatArray) -> None:
+    """``pinocchio::computeGeneralizedGravity(q)`` into the ``g`` view."""
+    _gravity(handle, q.ctypes.data)
+
+
+@_jit
+def constraint_dynamics(handle: int, q: FloatArray, v: FloatArray, tau: FloatArray) -> None:
+    """``pinocchio::constraintDynamics(q, v, tau)`` with the model's constraints and proximal settings
+    (accelerations into the ``ddq`` view, the constraint data updated)."""
+    _dynamics(handle, q.ctypes.data, v.ctypes.data, tau.ctypes.data)
+
+
+@_jit
+def constraints_jacobian(handle: int) -> None:
+    """``pinocchio::getConstraintsJacobian`` at the data's state into the ``constraint_jacobian`` view."""
+    _constraints_jacobian(handle)
+
+
+# ---------------------------------------------------------------------------- the model
+class _Memory:
+    """A float64 block owned by a NativeModel, for numpy (the array's base keeps the model alive)."""
+
+    def __init__(self, owner: NativeModel, address: int, shape: tuple[int, ...]) -> None:
+        self.owner = owner
+        self.__array_interface__ = {"data": (address, False), "shape": shape, "typestr": "<f8", "version": 3}
+
+
+class NativeModel:
+    """A ``pin.Model`` (and optionally its loop constraints) rebuilt in the native shim.
+
+    Args:
+        model: 1-DOF revolute and prismatic joints only (a URDF's revolute, prismatic joints).
+        constraints: LOCAL ``CONTACT_3D`` / ``CONTACT_6D`` constraints, as the closed-loop model's.
+        proximal: (absolute accuracy, mu, iterations) of the constraint dynamics' proximal solve.
+
+    Attributes (live views into the shim's data, SI; what the last call filled):
+        handle: the shim's handle, for the compiled calls of this module.
+        placements (njoints, 12), velocities (njoints, 6), accelerations (njoints, 6): as
+            :class:`~obr_pin.closed_loop._views.DataViews`; J (6, nv); M (nv, nv); nle, g, ddq, tau (nv,);
+            constraint_jacobian (rows, nv); constraint_frames[i] (12,): oMc1 of constraint i;
+            placement_errors[i] (6,): its contact placement error (linear, angular).
+
+    Raises:
+        ModelError: the shim unavailable (see :func:`unavailable_reason`), a joint type it does not
+            hold, a constraint it cannot express, or results that disagree with the binding's.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        constraints: Sequence[pin.RigidConstraintModel] = (),
+        *,
+        proximal: tuple[float, float, int] = (1e-12, 1e-8, 2),
+    ) -> None:
+        library = _load()
+        if library is None:
+            raise ModelError(f"the native shim is not available: {unavailable_reason()}")
+        self._library = library
+        self.handle = 0
+        n = model.njoints
+        parents = np.array(model.parents, dtype=np.int32)
+        kinds = np.zeros(n, dtype=np.int32)
+        axes, placements, inertias = np.zeros((n, 3)), np.zeros((n, 12)), np.zeros((n, 10))
+        for i in range(1, n):
+            joint = model.joints[i]
+            name = joint.shortname()
+            if name not in _JOINT_TYPES:
+                raise ModelError(f"the native shim holds 1-DOF revolute and prismatic joints, not {name} (joint {i})")
+            kinds[i] = _JOINT_TYPES[name]
+            if kinds[i] in (3, 7):
+                axes[i] = np.asarray(joint.extract().axis, dtype=float)
+            placements[i] = _flat(model.jointPlacements[i])
+            inertia = model.inertias[i]
+            rotational = inertia.inertia
+            inertias[i, 0], inertias[i, 1:4] = inertia.mass, inertia.lever
+            inertias[i, 4:] = [rotational[i_, j_] for i_, j_ in ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))]
+        armature = np.ascontiguousarray(model.armature, dtype=float)
+        gravity = np.ascontiguousarray(model.gravity.linear, dtype=float)
+        handle = library.obr_shim_new(
+            n, *(a.ctypes.data for a in (parents, kinds, axes, placements, inertias, armature, gravity))
+        )
+        if not handle:
+            raise ModelError("the native shim could not build the model (a parent after its child, or no memory)")
+        self.handle = int(handle)
+        self.nq, self.nv, self.njoints = model.nq, model.nv, n
+        rows = 0
+        for c in constraints:
+            rows += self._add(c)
+        library.obr_shim_init_constraints(self.handle, float(proximal[0]), float(proximal[1]), int(proximal[2]))
+        nv = model.nv
+        self.placements = self._view(0, (n, 12))
+        self.velocities = self._view(1, (n, 6))
+        self.accelerations = self._view(2, (n, 6))
+        self.J = self._view(3, (nv, 6)).T  # column-major 6 x nv, as pin.Data.J
+        self.M = self._view(4, (nv, nv)).T
+        self.nle, self.g, self.ddq, self.tau = (self._view(k, (nv,)) for k in (5, 6, 7, 9))
+        self.constraint_jacobian = self._view(8, (nv, rows)).T if rows else np.zeros((0, nv))
+        self.constraint_frames = tuple(self._constraint_view(i, 0, 12) for i in range(len(constraints)))
+        self.placement_errors = tuple(self._constraint_view(i, 2, 6) for i in range(len(constraints)))
+        self.direct = True  # DataViews' interface: the arrays are live
+        self._check(model, constraints, proximal)
+
+    def refresh(self) -> None:
+        """DataViews' interface: nothing to copy (the arrays are live views)."""
+
+    def _add(self, constraint: pin.RigidConstraintModel) -> int:
+        dimension = {pin.ContactType.CONTACT_3D: 3, pin.ContactType.CONTACT_6D: 6}.get(constraint.type)
+        if dimension is None or constraint.reference_frame != pin.ReferenceFrame.LOCAL:
+            raise ModelError(f"the native shim takes LOCAL 3D and 6D constraints, not {constraint.name!r}")
+        first, second = _flat(constraint.joint1_placement), _flat(constraint.joint2_placement)
+        gains = constraint.m_baumgarte_parameters
+        index = self._library.obr_shim_add_constraint(
+            self.handle, dimension, int(constraint.joint1_id), int(constraint.joint2_id),
+            first.ctypes.data, second.ctypes.data, float(gains.Kp), float(gains.Kd),
+        )  # fmt: skip
+        if index < 0:
+            raise ModelError(f"the native shim refused constraint {constraint.name!r} (its joints)")
+        return dimension
+
+    def _view(self, which: int, shape: tuple[int, ...]) -> FloatArray:
+        address = self._library.obr_shim_array(self.handle, which)
+        return np.asarray(_Memory(self, int(address), shape))
+
+    def _constraint_view(self, index: int, which: int, size: int) -> FloatArray:
+        address = self._library.obr_shim_constraint_array(self.handle, index, which)
+        return np.asarray(_Memory(self, int(address), (size,)))
+
+    def _check(
+        self, model: pin.Model, constraints: Sequence[pin.RigidConstraintModel], proximal: tuple[float, float, int]
+    ) -> None:
+        """Every algorithm of the shim against the binding's at one random state (each compared
+        right after its call: the views are overwritten by the next)."""
+        rng = np.random.default_rng(0)
+        data = model.createData()
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        v, a = rng.normal(size=model.nv), rng.normal(size=model.nv)
+        h, n = self.handle, self.njoints
+        all_terms(h, q, v)
+        pin.computeAllTerms(model, data, q, v)
+        _agree("computeAllTerms", [(self.M, data.M), (self.nle, data.nle), (self.g, data.g), (self.J, data.J)])
+        _agree("placements", [(self.placements[j], _flat(data.oMi[j])) for j in range(n)])
+        rnea(h, q, v, a)
+        _agree("rnea", [(self.tau, pin.rnea(model, data, q, v, a))])
+        crba(h, q)
+        _agree("crba", [(self.M, pin.crba(model, data, q)), (self.J, data.J)])
+        velocity_terms(h, q, v)
+        pin.computeAllTerms(model, data, q, v)
+        _agree("velocity terms", [(self.tau, data.nle)])
+        _agree("velocity terms' motions", [(self.velocities[j], data.v[j].vector) for j in range(n)])
+        _agree("velocity terms' motions", [(self.accelerations[j], data.a[j].vector) for j in range(n)])
+        gravity(h, q)
+        _agree("gravity", [(self.g, pin.computeGeneralizedGravity(model, data, q))])
+        joint_jacobians(h, q)
+        _agree("computeJointJacobians", [(self.J, pin.computeJointJacobians(model, data, q))])
+        forward_kinematics(h, q)
+        pin.forwardKinematics(model, data, q)
+        _agree("forwardKinematics", [(self.placements[j], _flat(data.oMi[j])) for j in range(n)])
+        if not constraints:
+            return
+        models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+        for c in constraints:
+            models.append(c)
+            datas.append(c.createData())
+        pin.initConstraintDynamics(model, data, models, datas)
+        tau = rng.normal(size=model.nv)
+        constraint_dynamics(h, q, v, tau)
+        ddq = pin.constraintDynamics(model, data, q, v, tau, models, datas, pin.ProximalSettings(*proximal))
+        _agree("constraintDynamics", [(self.ddq, ddq)], _DYNAMICS_AGREEMENT)
+        constraints_jacobian(h)
+        expected = pin.getConstraintsJacobian(model, data, models, datas)
+        _agree("getConstraintsJacobian", [(self.constraint_jacobian, expected)])
+        _agree("constraint frames", [(self.constraint_frames[i], _flat(datas[i].oMc1)) for i in range(len(datas))])
+        errors = [(self.placement_errors[i], datas[i].contact_placement_error.vector) for i in range(len(datas))]
+        _agree("placement errors", errors)
+
+    def __del__(self) -> None:
+        if getattr(self, "handle", 0):
+            self._library.obr_shim_free(self.handle)
+            self.handle = 0
+
+
+def native_model(
+    model: pin.Model,
+    constraints: Sequence[pin.RigidConstraintModel] = (),
+    *,
+    proximal: tuple[float, float, int] = (1e-12, 1e-8, 2),
+) -> NativeModel | None:
+    """A :class:`NativeModel`, or None where the shim is unavailable or cannot hold the model (the
+    reason in :func:`unavailable_reason` or, for the model, in the returned None's stead: callers
+    fall back to the binding)."""
+    if _load() is None:
+        return None
+    try:
+        return NativeModel(model, constraints, proximal=proximal)
+    except ModelError:
+        return None
+
+
+def _agree(what: str, pairs: list[tuple[FloatArray, FloatArray]], tolerance: float = _AGREEMENT) -> None:
+    for mine, theirs in pairs:
+        scale = max(1.0, float(np.max(np.abs(theirs), initial=0.0)))
+        if not np.max(np.abs(mine - theirs), initial=0.0) <= tolerance * scale:
+            raise ModelError(f"the native shim's {what} disagrees with the Pinocchio binding's on this model")
+
+
+def _flat(placement: pin.SE3) -> FloatArray:
+    """An SE3 as 12 doubles: the rotation column-major, then the translation."""
+    return np.concatenate([placement.rotation.ravel(order="F"), placement.translation])

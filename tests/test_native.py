@@ -1,0 +1,196 @@
+"""The native shim (obr_pin.closed_loop.native) against the Pinocchio binding, and the fused kernels
+that call it against the binding form of the same paths.
+
+Tolerances: the shim compiles the same Pinocchio templates as the wheel, so single algorithms agree
+to rounding (1e-12 relative; the constraint dynamics 1e-9 of their largest entry, see there); the
+fused paths add the kernels' own rounding (1e-10 relative on M, h, G, tau at speeds of 2 rad/s and
+accelerations of 20 rad/s^2). Where CI demands the shim (``OBR_PIN_REQUIRE_NATIVE=1``) a missing
+one fails the suite instead of skipping these tests.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import example_robot_urdf, sample_thetas
+
+import obr_pin
+from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, constraint_from_frames, native
+from obr_pin.closed_loop._shim import build as shim_build
+from obr_pin.errors import JointLimitError, ModelError, SingularityError
+from obr_pin.sim import as_built
+
+REQUIRED = os.environ.get("OBR_PIN_REQUIRE_NATIVE") == "1"
+needs_shim = pytest.mark.skipif(
+    not REQUIRED and not native.available(), reason=f"native shim unavailable: {native.unavailable_reason()}"
+)
+
+
+def test_the_shim_is_there_where_ci_requires_it() -> None:
+    if not REQUIRED:
+        pytest.skip("OBR_PIN_REQUIRE_NATIVE is not set")
+    assert native.available(), native.unavailable_reason()
+
+
+@needs_shim
+@pytest.mark.parametrize("which", ["nominal", "as_built"])
+def test_every_algorithm_of_the_shim_equals_the_binding(which: str) -> None:
+    robot = obr_pin.load() if which == "nominal" else as_built(seed=3).robot()
+    model, constraints = robot.model, robot.constraint_models
+    shim = native.NativeModel(model, constraints)
+    data = model.createData()
+    models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+    for c in constraints:
+        models.append(c)
+        datas.append(c.createData())
+    pin.initConstraintDynamics(model, data, models, datas)
+    settings = pin.ProximalSettings(1e-12, 1e-8, 2)
+    rng = np.random.default_rng(11)
+    for theta in sample_thetas(robot, rng, 100):
+        q = robot.complete(theta)
+        v, a, tau = rng.normal(size=(3, model.nv))
+        native.all_terms(shim.handle, q, v)
+        pin.computeAllTerms(model, data, q, v)
+        for mine, theirs in ((shim.M, data.M), (shim.nle, data.nle), (shim.g, data.g), (shim.J, data.J)):
+            np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-12)
+        native.crba(shim.handle, q)
+        np.testing.assert_allclose(shim.M, pin.crba(model, data, q), rtol=1e-12, atol=1e-12)
+        native.velocity_terms(shim.handle, q, v)
+        pin.computeAllTerms(model, data, q, v)
+        np.testing.assert_allclose(shim.tau, data.nle, rtol=1e-12, atol=1e-12)
+        for j in range(model.njoints):
+            np.testing.assert_allclose(shim.accelerations[j], data.a[j].vector, rtol=1e-12, atol=1e-12)
+        native.rnea(shim.handle, q, v, a)
+        np.testing.assert_allclose(shim.tau, pin.rnea(model, data, q, v, a), rtol=1e-12, atol=1e-12)
+        native.constraint_dynamics(shim.handle, q, v, tau)
+        expected = pin.constraintDynamics(model, data, q, v, tau, models, datas, settings)
+        # the proximal solve of the loops' redundant rows amplifies rounding (the needle slide's most:
+        # seen 2.6e-10 of the largest entry at open loops and random torques)
+        np.testing.assert_allclose(shim.ddq, expected, rtol=0, atol=1e-9 * np.max(np.abs(expected)))
+        native.constraints_jacobian(shim.handle)
+        np.testing.assert_allclose(
+            shim.constraint_jacobian, pin.getConstraintsJacobian(model, data, models, datas), atol=1e-12
+        )
+        for i in range(len(datas)):
+            np.testing.assert_allclose(shim.placement_errors[i], datas[i].contact_placement_error.vector, atol=1e-12)
+
+
+def _pinned_ur5() -> tuple[ClosedLoopModel, np.ndarray]:
+    model = pin.buildModelFromUrdf(str(example_robot_urdf("ur_description/urdf/ur5_robot.urdf")))
+    q0 = np.array([0.3, -1.2, 1.5, -1.0, -1.4, 0.2])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    tool = model.getFrameId("tool0")
+    model.addFrame(
+        pin.Frame("anchor", 0, 0, pin.SE3(np.eye(3), data.oMf[tool].translation.copy()), pin.FrameType.OP_FRAME)
+    )
+    loop = ClosedLoopModel(
+        model, [constraint_from_frames(model, "anchor", "tool0", pin.ContactType.CONTACT_3D)], [3, 4, 5]
+    )
+    return loop, q0
+
+
+@needs_shim
+def test_the_compiled_closure_gives_the_same_numbers_natively_and_through_the_binding() -> None:
+    """Generic (a UR5 pinned at its tool) and OBR's loops: polish, G, and M_a, h_a, g_a, tau_a."""
+    robot = obr_pin.load()
+    ur5, q0 = _pinned_ur5()
+    rng = np.random.default_rng(5)
+    cases = [(robot.loop, [robot.complete(t) for t in sample_thetas(robot, rng, 200)])]
+    starts = [q0 + np.r_[0, 0, 0, rng.normal(0.0, 0.2, 3)] for _ in range(50)]
+    cases.append((ur5, [ur5.project(s) for s in starts]))
+    for loop, configurations in cases:
+        fast, slow = CompiledClosure(loop, use_native=True), CompiledClosure(loop, use_native=False)
+        assert fast.native and not slow.native
+        na = loop.actuated.size
+        for q in configurations:
+            dtheta, ddtheta = rng.uniform(-2, 2, na), rng.uniform(-20, 20, na)
+            assert fast.polish(q.copy(), max_steps=0) <= 1e-12 and slow.polish(q.copy(), max_steps=0) <= 1e-12
+            np.testing.assert_allclose(fast.basis, slow.basis, rtol=1e-12, atol=1e-12)
+            mine, theirs = np.zeros(na), np.zeros(na)
+            a = fast.terms(q, dtheta, ddtheta=ddtheta, torque=mine)
+            b = slow.terms(q, dtheta, ddtheta=ddtheta, torque=theirs)
+            for x, y in ((a.M, b.M), (a.h, b.h), (a.G, b.G), (mine, theirs)):
+                np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10)
+
+
+@needs_shim
+def test_the_fused_robot_paths_equal_the_binding_form(monkeypatch: pytest.MonkeyPatch) -> None:
+    """dynamics, inverse_dynamics, dynamics_batch and complete with the shim (fused kernels) and
+    without it (OBR_PIN_NATIVE=0 when the robot is built), at 300 seeded states."""
+    fast = obr_pin.load()
+    monkeypatch.setenv(native.SWITCH, "0")
+    slow = obr_pin.load()
+    monkeypatch.delenv(native.SWITCH)
+    assert fast._completion.fused is not None and slow._completion.fused is None
+    rng = np.random.default_rng(7)
+    thetas = np.array(sample_thetas(fast, rng, 300))
+    dthetas, ddthetas = rng.uniform(-2, 2, thetas.shape), rng.uniform(-20, 20, thetas.shape)
+    a, b = fast.dynamics_batch(thetas, dthetas), slow.dynamics_batch(thetas, dthetas)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10)
+    for theta, dtheta, ddtheta in zip(thetas[:100], dthetas, ddthetas, strict=False):
+        np.testing.assert_array_equal(fast.complete(theta), slow.complete(theta))
+        for x, y in zip(fast.dynamics(theta, dtheta), slow.dynamics(theta, dtheta), strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            fast.inverse_dynamics(theta, dtheta, ddtheta), slow.inverse_dynamics(theta, dtheta, ddtheta), rtol=1e-10,
+            atol=1e-10,
+        )  # fmt: skip
+        tip, _ = fast.needle_jacobian(theta)
+        np.testing.assert_allclose(tip, slow.needle_jacobian(theta)[0], rtol=1e-10, atol=1e-12)
+
+
+@needs_shim
+def test_a_batch_hands_the_states_off_the_usual_path_to_the_python_path() -> None:
+    """A state past a limit or at a singularity in the middle of a batch raises the Python path's
+    typed error naming its row; the states before it were computed by the fused loop."""
+    robot = obr_pin.load()
+    rng = np.random.default_rng(3)
+    thetas = np.array(sample_thetas(robot, rng, 20))
+    dthetas = np.zeros_like(thetas)
+    beyond = thetas.copy()
+    beyond[12, 0] = robot.limits.theta_upper[0] + 0.1
+    with pytest.raises(JointLimitError, match="state 12"):
+        robot.dynamics_batch(beyond, dthetas)
+    singular = thetas.copy()
+    singular[5, 1] = singular[5, 0]  # the front rhombus folded flat: opening 0
+    with pytest.raises(SingularityError, match="state 5"):
+        robot.dynamics_batch(singular, dthetas)
+    # unchecked, the state past the axis limit is computed (the fused loop hands it over, the Python path takes it)
+    unchecked = robot.dynamics_batch(beyond, dthetas, check_limits=False)
+    np.testing.assert_allclose(unchecked.M[12], robot.mass_matrix(beyond[12], check_limits=False), rtol=1e-12)
+
+
+@needs_shim
+def test_models_the_shim_cannot_hold_are_refused_or_fall_back() -> None:
+    model = pin.buildSampleModelHumanoidRandom()  # a free flyer and spherical joints
+    with pytest.raises(ModelError, match="1-DOF revolute and prismatic"):
+        native.NativeModel(model)
+    assert native.native_model(model) is None
+    loop = ClosedLoopModel(model, [], actuated=list(range(model.nv)))
+    assert not CompiledClosure(loop).native
+    with pytest.raises(ModelError, match="cannot run this model"):
+        CompiledClosure(loop, use_native=True)
+
+
+def test_the_switch_turns_the_shim_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(native.SWITCH, "0")
+    assert not native.available()
+    assert native.unavailable_reason() == f"disabled by {native.SWITCH}=0"
+    assert not obr_pin.load()._completion.compiled.native
+
+
+def test_the_build_says_what_is_missing(tmp_path) -> None:
+    with pytest.raises(shim_build.BuildError, match="no C\\+\\+ compiler 'no-such-compiler'"):
+        shim_build.build(tmp_path / "lib.so", compiler="no-such-compiler", quiet=True)
+    done = subprocess.run(
+        [sys.executable, "-m", "obr_pin.closed_loop._shim.build", "--output", str(tmp_path / "x.so"), "--compiler",
+         "no-such-compiler"], capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 1 and "no C++ compiler" in done.stderr
