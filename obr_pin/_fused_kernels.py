@@ -26,9 +26,10 @@ import numpy.typing as npt
 from obr_pin import _completion_kernels as ck
 from obr_pin.closed_loop import _kernels as kernels
 from obr_pin.closed_loop import _native_kernels as native_kernels
+from obr_pin.closed_loop import native
 from obr_pin.limits import first_range_violation
 
-__all__ = ["close_fast", "dynamics_batch", "state_terms"]
+__all__ = ["close_fast", "complete_fast", "dynamics_batch", "state_terms"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -81,6 +82,36 @@ def close_fast(
             return True
     closed_at[:] = np.nan
     return False
+
+
+@_jit
+def complete_fast(
+    theta: FloatArray,
+    check_limits: bool,
+    neutral: FloatArray,
+    q: FloatArray,
+    seed_head: tuple[Any, ...],
+    seed_tail: tuple[Any, ...],
+    handle: int,
+    closed_at: FloatArray,
+    tolerance: float,
+    after_head: tuple[Any, ...],
+    after_limits: tuple[Any, ...],
+    after_frames: tuple[Any, ...],
+) -> bool:
+    """The closed q at ``theta`` into ``q`` with the reported frames placed (no G), on the usual path
+    of ``Completion.close``: the seed, ``forwardKinematics`` on the shim's model, and
+    :func:`obr_pin._completion_kernels.after_forward` finding the loops closed to ``tolerance`` and
+    the passive joints within range. False where the caller's Python path must decide. ``after_*``:
+    after_forward's arguments before q, between q and ``check_limits``, after it."""
+    q[:] = neutral
+    closed_at[:] = np.nan  # the data will hold q's placements, not a G
+    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
+    if status != ck.OK or not kernels.all_finite(q):
+        return False
+    native.forward_kinematics(handle, q)
+    largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
+    return bool(largest <= tolerance and code == 0)
 
 
 @_jit

@@ -57,6 +57,9 @@ class FusedArguments(NamedTuple):
     seed_tail: tuple[Any, ...]
     closure: tuple[Any, ...]  # CompiledClosure.fused_closure
     passive: tuple[Any, ...]  # slide index (-1: none), needle length [m], gimbal indices, lower, upper [rad]
+    after_head: tuple[Any, ...]  # after_forward's arguments before q,
+    after_limits: tuple[Any, ...]  # between q and check_limits,
+    after_frames: tuple[Any, ...]  # and after it
 
 
 class Completed(NamedTuple):
@@ -152,9 +155,14 @@ class Completion:
             limits = layout.limits
             passive = (self._slide_index, float(limits.needle_length), layout.v_gimbals, limits.gimbal_lower,
                        limits.gimbal_upper)  # fmt: skip
+            after_head = (self.compiled.views.placements, *self.compiled.layout, self.compiled.residual)
+            after_limits = (layout.v_needle, float(limits.needle_length), layout.v_gimbals, limits.gimbal_lower,
+                            limits.gimbal_upper)  # fmt: skip
+            after_frames = (self._frame_joints, self._frame_places, self._points, self._axes)
             self.fused = FusedArguments(
-                self._neutral, self._seed_head, self._seed_tail, self.compiled.fused_closure, passive
-            )
+                self._neutral, self._seed_head, self._seed_tail, self.compiled.fused_closure, passive, after_head,
+                after_limits, after_frames,
+            )  # fmt: skip
         self._check_seed()
 
     def _check_seed(self) -> None:
@@ -177,7 +185,7 @@ class Completion:
             return None
         q = self._neutral.copy()
         if self.fused is not None:
-            neutral, seed_head, seed_tail, closure, passive = self.fused
+            neutral, seed_head, seed_tail, closure, passive = self.fused[:5]
             if not fused.close_fast(theta, check_limits, neutral, q, seed_head, seed_tail, closure, passive):
                 self.forget_placed()
                 return None
@@ -238,6 +246,10 @@ class Completion:
             fast = self.close_fast(theta, check_limits)  # the usual path, lean
             if fast is not None:
                 return fast
+        elif self.fused is not None and not same(self._last_theta, theta):
+            q = self._complete_fused(theta, check_limits)  # the usual path, in one compiled call
+            if q is not None:
+                return q
         if same(self._last_theta, theta) and (self._last_checked or not check_limits):
             q = self._last_q.copy()  # the last pose again (a controller holding still)
             if with_basis:
@@ -275,6 +287,23 @@ class Completion:
                 q = self._reference(theta, q)
         if not (same(self._placed_at, q) and (self._placed_checked or not check_limits)):
             self._after(q, check_limits)
+        self._remember(theta, q, check_limits)
+        return q
+
+    def _complete_fused(self, theta: FloatArray, check_limits: bool) -> FloatArray | None:
+        """:meth:`close` without G on the usual path in one compiled call (the native shim), or None."""
+        f = self.fused
+        assert f is not None
+        q = self._neutral.copy()
+        handle, closed_at = f.closure[0], f.closure[-1]
+        if not fused.complete_fast(
+            theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, handle, closed_at, CLOSURE_TOLERANCE,
+            f.after_head, f.after_limits, f.after_frames,
+        ):  # fmt: skip
+            self._placed_at[:] = np.nan
+            return None
+        self._placed_at[:] = q
+        self._placed_checked = check_limits
         self._remember(theta, q, check_limits)
         return q
 

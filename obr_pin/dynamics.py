@@ -66,7 +66,7 @@ class RobotDynamics:
         completion = self._completion
         if completion.fused is None:
             return False
-        neutral, seed_head, seed_tail, closure, passive = completion.fused
+        neutral, seed_head, seed_tail, closure, passive = completion.fused[:5]
         q = self._q_work
         done = fused_kernels.state_terms(
             theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None,
@@ -154,7 +154,7 @@ class RobotDynamics:
         i = 0
         while i < count:
             if completion.fused is not None:  # the usual path in one compiled loop, up to a state it does not take
-                neutral, seed_head, seed_tail, closure, passive = completion.fused
+                neutral, seed_head, seed_tail, closure, passive = completion.fused[:5]
                 i = fused_kernels.dynamics_batch(
                     thetas, dthetas, i, checked, neutral, self._q_work, seed_head, seed_tail, closure, passive,
                     compiled.fused_terms, result.M, result.h, result.G,
