@@ -147,6 +147,31 @@ def test_the_fused_robot_paths_equal_the_binding_form(monkeypatch: pytest.Monkey
 
 
 @needs_shim
+def test_the_shim_follows_edits_of_the_model_in_place() -> None:
+    """An identification rewrites inertias and the armature of a built robot's model: the native
+    results follow them as the binding's do (1e-10 relative, the fused paths' rounding)."""
+    robot = obr_pin.load()
+    theta, dtheta = robot.home + 0.05, np.full(5, 0.7)
+    before = robot.dynamics(theta, dtheta)
+    model = robot.model
+    joint = model.getJointId(robot.axes[1])
+    model.inertias[joint] = pin.Inertia(
+        model.inertias[joint].mass * 1.7, model.inertias[joint].lever + 0.01, model.inertias[joint].inertia * 1.3
+    )
+    armature = model.armature.copy()
+    armature[robot.loop.actuated] *= 2.0
+    model.armature = armature
+    after = robot.dynamics(theta, dtheta)
+    reference = CompiledClosure(robot.loop, use_native=False)
+    q = robot.complete(theta)
+    reference.polish(q.copy(), max_steps=0)
+    expected = reference.terms(q, dtheta)
+    for x, y in zip(after, expected, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
+    assert not np.allclose(after.M, before.M)
+
+
+@needs_shim
 def test_a_batch_hands_the_states_off_the_usual_path_to_the_python_path() -> None:
     """A state past a limit or at a singularity in the middle of a batch raises the Python path's
     typed error naming its row; the states before it were computed by the fused loop."""

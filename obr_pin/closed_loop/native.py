@@ -12,6 +12,10 @@ parents, placements, inertias, armature, gravity) and optionally its loop constr
 and welds with their Baumgarte gains), then checks its kinematics, Jacobians, M, nle, g, rnea and
 constraint dynamics against the binding's at a random state (to 1e-12 relative). Its arrays are
 live views into the shim's data, in the layouts of :class:`~obr_pin.closed_loop._views.DataViews`.
+The shim reads the model's inertias, joint placements, armature and gravity from the ``pin.Model``'s
+own memory at every call (and copies them in where they changed): edits of the model in place (an
+identified inertia, a new armature) are followed as the binding follows them. The joint structure
+and the constraints are fixed at construction.
 
 Where the library is missing (no compiler at install), disabled (``OBR_PIN_NATIVE=0``) or the
 model unsupported, :func:`native_model` returns None and says why in :func:`unavailable_reason`:
@@ -56,7 +60,7 @@ FloatArray = npt.NDArray[np.float64]
 
 LIBRARY = Path(__file__).resolve().parent / "_shim" / "libobr_shim.so"
 #: The shim's ABI version this module speaks (``obr_shim_abi()`` in shim.cpp).
-ABI = 3
+ABI = 4
 #: Set to ``0`` to run the numba-and-binding form even where the library is built.
 SWITCH = "OBR_PIN_NATIVE"
 _JOINT_TYPES = {
@@ -102,6 +106,7 @@ def _load() -> ctypes.CDLL | None:
     library.obr_shim_new.restype = address
     library.obr_shim_new.argtypes = [number] + [address] * 7
     library.obr_shim_free.argtypes = [address]
+    library.obr_shim_bind.argtypes = [address] * 5
     library.obr_shim_add_constraint.restype = number
     library.obr_shim_add_constraint.argtypes = [address, number, number, number, address, address]
     library.obr_shim_add_constraint.argtypes += [ctypes.c_double, ctypes.c_double]
@@ -204,9 +209,10 @@ def constraints_jacobian(handle: int) -> None:
 
 # ---------------------------------------------------------------------------- the model
 class _Memory:
-    """A float64 block owned by a NativeModel, for numpy (the array's base keeps the model alive)."""
+    """A float64 block owned by ``owner`` (a NativeModel, a pin.Model), for numpy (the array's base
+    keeps the owner alive)."""
 
-    def __init__(self, owner: NativeModel, address: int, shape: tuple[int, ...]) -> None:
+    def __init__(self, owner: object, address: int, shape: tuple[int, ...]) -> None:
         self.owner = owner
         self.__array_interface__ = {"data": (address, False), "shape": shape, "typestr": "<f8", "version": 3}
 
@@ -256,10 +262,7 @@ class NativeModel:
             if kinds[i] in (3, 7):
                 axes[i] = np.asarray(joint.extract().axis, dtype=float)
             placements[i] = _flat(model.jointPlacements[i])
-            inertia = model.inertias[i]
-            rotational = inertia.inertia
-            inertias[i, 0], inertias[i, 1:4] = inertia.mass, inertia.lever
-            inertias[i, 4:] = [rotational[i_, j_] for i_, j_ in ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))]
+            inertias[i] = _inertia_row(model.inertias[i])
         armature = np.ascontiguousarray(model.armature, dtype=float)
         gravity = np.ascontiguousarray(model.gravity.linear, dtype=float)
         handle = library.obr_shim_new(
@@ -269,6 +272,8 @@ class NativeModel:
             raise ModelError("the native shim could not build the model (a parent after its child, or no memory)")
         self.handle = int(handle)
         self.nq, self.nv, self.njoints = model.nq, model.nv, n
+        self._model = model  # the shim reads its parameters from this model's memory: keep it alive
+        library.obr_shim_bind(self.handle, *_parameter_addresses(model))
         rows = 0
         for c in constraints:
             rows += self._add(c)
@@ -380,6 +385,55 @@ def native_model(
         return NativeModel(model, constraints, proximal=proximal)
     except ModelError:
         return None
+
+
+def _address(array: FloatArray) -> int:
+    return int(array.__array_interface__["data"][0])
+
+
+def _parameter_addresses(model: pin.Model) -> tuple[int, int, int, int]:
+    """Where ``model`` keeps its inertias (njoints x 10: mass, lever, the Symmetric3's six), joint
+    placements (njoints x 12), armature (nv) and gravity (linear, angular), checked value by value
+    against the binding's accessors: the shim then follows edits of the model (an identified
+    inertia, a new armature) without being told.
+
+    Raises:
+        ModelError: the memory is not laid out so (another Pinocchio build): the shim is not used.
+    """
+    n = model.njoints
+    inertia_base = _address(model.inertias[0].lever) - 8
+    placement_base = _address(model.jointPlacements[0].rotation)
+    armature, gravity = _address(model.armature), _address(model.gravity.linear)
+    layout = (
+        all(
+            _address(model.inertias[j].lever) == inertia_base + 80 * j + 8
+            and _address(model.jointPlacements[j].rotation) == placement_base + 96 * j
+            and _address(model.jointPlacements[j].translation) == placement_base + 96 * j + 72
+            for j in range(n)
+        )
+        and _address(model.gravity.angular) == gravity + 24
+    )
+    if layout:
+        owner = _Memory(model, inertia_base, (n, 10))
+        inertias = np.asarray(owner)
+        placements = np.asarray(_Memory(model, placement_base, (n, 12)))
+        expected_inertias = np.array([_inertia_row(model.inertias[j]) for j in range(n)])
+        expected_placements = np.array([_flat(model.jointPlacements[j]) for j in range(n)])
+        layout = (
+            np.array_equal(inertias, expected_inertias)
+            and np.array_equal(placements, expected_placements)
+            and np.array_equal(np.asarray(_Memory(model, armature, (model.nv,))), model.armature)
+            and np.array_equal(np.asarray(_Memory(model, gravity, (6,))), model.gravity.vector)
+        )
+    if not layout:
+        raise ModelError("this Pinocchio build lays out a model's parameters differently: the native shim is not used")
+    return inertia_base, placement_base, armature, gravity
+
+
+def _inertia_row(inertia: pin.Inertia) -> FloatArray:
+    """mass, lever, and the rotational inertia about the centre of mass as xx, xy, yy, xz, yz, zz."""
+    r = inertia.inertia
+    return np.array([inertia.mass, *inertia.lever, r[0, 0], r[0, 1], r[1, 1], r[0, 2], r[1, 2], r[2, 2]])
 
 
 def _agree(what: str, pairs: list[tuple[FloatArray, FloatArray]], tolerance: float = _AGREEMENT) -> None:

@@ -28,6 +28,8 @@
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/constraints.hpp>
 
+#include <cstring>
+#include <limits>
 #include <new>
 #include <vector>
 
@@ -82,6 +84,11 @@ namespace obr
     pinocchio::ProximalSettingsTpl<double> settings;
     Eigen::MatrixXd constraint_jacobian;
     Eigen::VectorXd zero;  // nv zeros: the acceleration of the velocity terms
+    // the source model's parameters in its own memory (obr_shim_bind): inertias (njoints x 10),
+    // joint placements (njoints x 12), armature (nv), gravity (6), and what was last copied in
+    const double * source[4] = {nullptr, nullptr, nullptr, nullptr};
+    std::size_t sizes[4] = {0, 0, 0, 0};
+    std::vector<double> snapshot;
     ~Shim() { delete data; }
   };
 
@@ -91,12 +98,49 @@ namespace obr
     Eigen::Map<const Eigen::Vector3d> t(p + 9);
     return pinocchio::SE3(R, t);
   }
+
+  pinocchio::Inertia inertia(const double * in)
+  {
+    const pinocchio::Symmetric3 rotational(in[4], in[5], in[6], in[7], in[8], in[9]);
+    return pinocchio::Inertia(in[0], Eigen::Vector3d(in[1], in[2], in[3]), rotational);
+  }
+
+  // Copy the source model's parameters in if they changed since the last call (a compare of a few
+  // hundred doubles when they did not): the shim computes with the model as it is now.
+  void sync(Shim & s)
+  {
+    if (!s.source[0])
+      return;
+    std::size_t offset = 0;
+    bool same = true;
+    for (int k = 0; k < 4 && same; ++k)
+    {
+      same = std::memcmp(s.source[k], s.snapshot.data() + offset, s.sizes[k] * sizeof(double)) == 0;
+      offset += s.sizes[k];
+    }
+    if (same)
+      return;
+    offset = 0;
+    for (int k = 0; k < 4; ++k)
+    {
+      std::memcpy(s.snapshot.data() + offset, s.source[k], s.sizes[k] * sizeof(double));
+      offset += s.sizes[k];
+    }
+    Model & m = s.model;
+    for (int i = 1; i < m.njoints; ++i)
+    {
+      m.inertias[(std::size_t)i] = inertia(s.source[0] + 10 * i);
+      m.jointPlacements[(std::size_t)i] = placement(s.source[1] + 12 * i);
+    }
+    m.armature = Eigen::Map<const Eigen::VectorXd>(s.source[2], m.nv);
+    m.gravity = pinocchio::Motion(Eigen::Map<const Eigen::Matrix<double, 6, 1>>(s.source[3]));
+  }
 } // namespace obr
 
 #define OBR_EXPORT extern "C" __attribute__((visibility("default")))
 
 // The shim's ABI version: Python refuses a library whose version differs from the one it expects.
-OBR_EXPORT int obr_shim_abi() { return 3; }
+OBR_EXPORT int obr_shim_abi() { return 4; }
 
 // A model of njoints joints (joint 0 the universe, its entries ignored). types[i]: 0-2 revolute
 // about x, y, z; 3 revolute about axes[3i:3i+3]; 4-6 prismatic along x, y, z; 7 prismatic along
@@ -135,9 +179,7 @@ OBR_EXPORT void * obr_shim_new(
       case 7: id = m.addJoint(parent, C::JointModelPrismaticUnaligned(axis), at, name); break;
       default: throw std::invalid_argument("joint type");
       }
-      const double * in = inertias + 10 * i;
-      const Symmetric3 rotational(in[4], in[5], in[6], in[7], in[8], in[9]);
-      m.appendBodyToJoint(id, Inertia(in[0], Eigen::Vector3d(in[1], in[2], in[3]), rotational), SE3::Identity());
+      m.appendBodyToJoint(id, obr::inertia(inertias + 10 * i), SE3::Identity());
     }
     m.armature = Eigen::Map<const Eigen::VectorXd>(armature, m.nv);
     m.gravity.linear(Eigen::Vector3d(gravity[0], gravity[1], gravity[2]));
@@ -153,6 +195,27 @@ OBR_EXPORT void * obr_shim_new(
 }
 
 OBR_EXPORT void obr_shim_free(void * handle) { delete (obr::Shim *)handle; }
+
+// Bind the source model's parameters in its own memory (the layouts above; gravity linear then
+// angular): every algorithm call first copies them in if they changed. The memory must outlive the
+// shim (Python keeps the pin.Model alive).
+OBR_EXPORT void obr_shim_bind(
+  void * handle, const double * inertias, const double * placements, const double * armature, const double * gravity)
+{
+  obr::Shim & s = *(obr::Shim *)handle;
+  const std::size_t n = (std::size_t)s.model.njoints;
+  const double * sources[4] = {inertias, placements, armature, gravity};
+  const std::size_t sizes[4] = {10 * n, 12 * n, (std::size_t)s.model.nv, 6};
+  std::size_t total = 0;
+  for (int k = 0; k < 4; ++k)
+  {
+    s.source[k] = sources[k];
+    s.sizes[k] = sizes[k];
+    total += sizes[k];
+  }
+  s.snapshot.assign(total, std::numeric_limits<double>::quiet_NaN());  // NaN: the first call copies
+  obr::sync(s);
+}
 
 // Adds a loop constraint, expressed in its LOCAL frame: dimension 3 (a point) or 6 (a weld)
 // between joint1 and joint2 at the given placements, with Baumgarte gains kp [1/s^2], kd [1/s].
@@ -191,18 +254,21 @@ OBR_EXPORT void obr_shim_init_constraints(void * handle, double accuracy, double
 OBR_EXPORT void obr_shim_forward_kinematics(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::forwardKinematics(s.model, *s.data, obr::In(q, s.model.nq));
 }
 
 OBR_EXPORT void obr_shim_joint_jacobians(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::computeJointJacobians(s.model, *s.data, obr::In(q, s.model.nq));
 }
 
 OBR_EXPORT void obr_shim_all_terms(void * handle, const double * q, const double * v)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::computeAllTerms(s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv));
   // the algorithm fills the upper triangle; the binding returns M symmetric, and so does this
   s.data->M.triangularView<Eigen::StrictlyLower>() = s.data->M.transpose().triangularView<Eigen::StrictlyLower>();
@@ -212,6 +278,7 @@ OBR_EXPORT void obr_shim_all_terms(void * handle, const double * q, const double
 OBR_EXPORT void obr_shim_crba(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::crba(s.model, *s.data, obr::In(q, s.model.nq), pinocchio::Convention::WORLD);
   s.data->M.triangularView<Eigen::StrictlyLower>() = s.data->M.transpose().triangularView<Eigen::StrictlyLower>();
 }
@@ -220,6 +287,7 @@ OBR_EXPORT void obr_shim_crba(void * handle, const double * q)
 OBR_EXPORT void obr_shim_gravity(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::computeGeneralizedGravity(s.model, *s.data, obr::In(q, s.model.nq));
 }
 
@@ -230,6 +298,7 @@ OBR_EXPORT void obr_shim_gravity(void * handle, const double * q)
 OBR_EXPORT void obr_shim_velocity_terms(void * handle, const double * q, const double * v)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   obr::Data & d = *s.data;
   pinocchio::rnea(s.model, d, obr::In(q, s.model.nq), obr::In(v, s.model.nv), s.zero);
   for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)s.model.njoints; ++i)
@@ -240,6 +309,7 @@ OBR_EXPORT void obr_shim_velocity_terms(void * handle, const double * q, const d
 OBR_EXPORT void obr_shim_rnea(void * handle, const double * q, const double * v, const double * a)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::rnea(s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv), obr::In(a, s.model.nv));
 }
 
@@ -248,6 +318,7 @@ OBR_EXPORT void obr_shim_rnea(void * handle, const double * q, const double * v,
 OBR_EXPORT void obr_shim_constraint_dynamics(void * handle, const double * q, const double * v, const double * tau)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  obr::sync(s);
   pinocchio::constraintDynamics(
     s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv), obr::In(tau, s.model.nv), s.constraints,
     s.constraint_data, s.settings);
