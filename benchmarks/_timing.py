@@ -95,16 +95,27 @@ def competing_process(enabled: bool) -> Iterator[subprocess.Popen[bytes] | None]
         process.wait(timeout=10)
 
 
+#: [us] one ``pin.rnea`` on the cut-tree model on this project's machine in the sessions the aims
+#: were set in (1.7-2.1 us, even with the machine loaded; README "Benchmarks"): the machine has run
+#: slower since (2.9-3.3 us), so each aim [us] is also judged as a ratio, aim / REFERENCE_RNEA_US.
+REFERENCE_RNEA_US = 1.8
+
+
 def report(title: str, rows: dict[str, tuple[float, float, float]], aims: dict[str, float]) -> None:
-    """Print rows as: name, us/call, ratio to rnea, aim [us] and whether it is met."""
+    """Print rows as: name, us/call, ratio to rnea, aim [us] and whether it is met at this run's
+    speed, and the aim as a ratio (at REFERENCE_RNEA_US) and whether the row's ratio meets that."""
     print(title)
-    print(f"  {'':44s} {'us/call':>9s} {'x rnea':>8s} {'aim us':>8s}")
+    print(f"  {'':44s} {'us/call':>9s} {'x rnea':>8s} {'aim us':>8s} {'':8s} {'aim x':>6s}")
     for name, (us, ratio, _) in rows.items():
         aim = aims.get(name)
-        verdict = "" if aim is None else f"{aim:8.0f} {'met' if us <= aim else 'NOT met'}"
+        verdict = ""
+        if aim is not None:
+            in_rnea = aim / REFERENCE_RNEA_US
+            verdict = f"{aim:8.0f} {'met' if us <= aim else 'NOT met':8s} {in_rnea:6.1f} {'met' if ratio <= in_rnea else 'NOT met'}"
         print(f"  {name:44s} {us:9.1f} {ratio:8.1f} {verdict}")
     units = [unit for _, _, unit in rows.values()]
-    print(f"  (one pin.rnea on the cut-tree model: {statistics.median(units):.2f} us in this run)")
+    print(f"  (one pin.rnea on the cut-tree model: {statistics.median(units):.2f} us in this run;")
+    print(f"   'aim x' is the aim in rnea calls at the {REFERENCE_RNEA_US} us the aims were set at)")
 
 
 def benchmark_arguments(description: str | None) -> argparse.Namespace:

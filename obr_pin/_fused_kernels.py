@@ -13,6 +13,10 @@ Argument groups (tuples the callers bind once): ``seed_head``/``seed_tail`` as
 :func:`obr_pin._completion_kernels.seed` takes them, ``closure`` the compiled closure's
 (:attr:`obr_pin.closed_loop.CompiledClosure.fused_closure`), ``passive`` = (slide index or -1,
 needle length [m], gimbal indices, gimbal lower, upper [rad]).
+
+numba's cache keys a kernel on its own file only: these kernels call kernels of other modules, so
+after editing one of those, touch this file (or remove its ``__pycache__``) during development; an
+install writes every file anew.
 """
 
 from __future__ import annotations

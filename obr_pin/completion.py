@@ -187,9 +187,8 @@ class Completion:
         if self.fused is not None:
             neutral, seed_head, seed_tail, closure, passive = self.fused[:5]
             if not fused.close_fast(theta, check_limits, neutral, q, seed_head, seed_tail, closure, passive):
-                self.forget_placed()
                 return None
-            self.remember_fused(theta, q, check_limits)
+            self._remember(theta, q, check_limits)
             return q
         status, _ = self._run_seed(theta, check_limits, q)
         if status != ck.OK or not all_finite(q) or not self.compiled.closes(q):
@@ -306,16 +305,6 @@ class Completion:
         self._placed_checked = check_limits
         self._remember(theta, q, check_limits)
         return q
-
-    def remember_fused(self, theta: FloatArray, q: FloatArray, check_limits: bool) -> None:
-        """After a fused kernel (:mod:`obr_pin._fused_kernels`) closed ``q`` at ``theta`` in the
-        compiled closure's buffers: remember the pair; the frame buffers no longer match the data."""
-        self._placed_at[:] = np.nan
-        self._remember(theta, q, check_limits)
-
-    def forget_placed(self) -> None:
-        """After a fused kernel left the closure's data at another state: the frames must be placed again."""
-        self._placed_at[:] = np.nan
 
     def _remember(self, theta: FloatArray, q: FloatArray, check_limits: bool) -> None:
         self._last_theta[:] = theta

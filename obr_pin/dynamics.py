@@ -3,7 +3,11 @@
 All from Pinocchio's CRBA/RNEA on the cut tree and the loop constraints, projected on the actuated
 coordinates with the actuated basis G (v = G dtheta) and the analytic bias (dG/dt) dtheta
 (:mod:`obr_pin.closed_loop.compiled`): per state one completion, one ``computeJointJacobians``
-and one ``computeAllTerms``, the arithmetic compiled. :meth:`RobotDynamics.dynamics` returns M, h
+and one ``computeAllTerms``, the arithmetic compiled. Where the native shim is built, a state's
+completion and dynamics are one compiled call (:mod:`obr_pin._fused_kernels`: the seed, ``crba``,
+the closure kernel, RNEA at zero acceleration, the gravity, the projection) and a batch one compiled
+loop; a state off the usual path (a limit, a singularity, an overflow) goes to the Python path,
+which raises its typed error or decides as before. :meth:`RobotDynamics.dynamics` returns M, h
 and G together (for a 1 kHz computed-torque law), :meth:`RobotDynamics.dynamics_batch` over many
 states; ``tests/test_fast_paths.py`` compares them with the per-call reference
 (:class:`~obr_pin.closed_loop.ClosedLoopModel`'s methods, finite differences for dG/dt) at 1000
@@ -73,11 +77,7 @@ class RobotDynamics:
             checked, neutral, q, seed_head, seed_tail, closure, passive, completion.compiled.fused_terms,
             out.M, out.h, out.G, torque,
         )  # fmt: skip
-        if done:
-            completion.remember_fused(theta, q, checked)
-        else:
-            completion.forget_placed()
-        return bool(done)
+        return bool(done)  # (the completion's frame buffers are untouched: no bookkeeping there)
 
     def _velocity(self, value: npt.ArrayLike, name: str = "dtheta") -> FloatArray:
         return finite_vector(value, len(self.axes), name)
@@ -93,6 +93,15 @@ class RobotDynamics:
             completion.closed(cached.q)
             return cached.q
         return completion.close(theta, checked, with_basis=True)
+
+    def _state_terms(self, theta: npt.ArrayLike, velocity: FloatArray, check_limits: object) -> ActuatedTerms:
+        """M_a, h_a, g_a at a state into the robot's own buffers (fused where it can be)."""
+        checked = flag(check_limits, "check_limits")
+        theta = finite_vector(theta, len(self.axes), "theta")
+        if self._fused(theta, velocity, None, checked, self._terms, self._torque):
+            return self._terms
+        q = self._closed(theta, checked)
+        return self._completion.compiled._terms(q, velocity, None, self._terms, None)
 
     # ------------------------------------------------------------------ one call
     def dynamics(
@@ -159,7 +168,6 @@ class RobotDynamics:
                     thetas, dthetas, i, checked, neutral, self._q_work, seed_head, seed_tail, closure, passive,
                     compiled.fused_terms, result.M, result.h, result.G,
                 )  # fmt: skip
-                completion.forget_placed()
                 if i == count:
                     break
             try:
@@ -180,20 +188,17 @@ class RobotDynamics:
         includes the motors' rotor inertias reflected to the links (``params.armature``), which the
         thesis's M (eqs. 33, 40) leaves out.
         """
-        q = self._closed(theta, check_limits)
-        return self._completion.compiled._terms(q, self._zero, None, self._terms, None).M.copy()
+        return self._state_terms(theta, self._zero, check_limits).M.copy()
 
     def gravity_torque(self, theta: npt.ArrayLike, *, check_limits: bool = True) -> FloatArray:
         """G(theta) (n,) [N m, link side]: the torques that hold the robot still (eq. 24)."""
-        q = self._closed(theta, check_limits)
-        return self._completion.compiled._terms(q, self._zero, None, self._terms, None).G.copy()
+        return self._state_terms(theta, self._zero, check_limits).G.copy()
 
     def nonlinear_effects(
         self, theta: npt.ArrayLike, dtheta: npt.ArrayLike, *, check_limits: bool = True
     ) -> FloatArray:
         """C(theta, dtheta) dtheta + G(theta) (n,) [N m, link side]: Coriolis, centrifugal, gravity."""
-        q = self._closed(theta, check_limits)
-        return self._completion.compiled._terms(q, self._velocity(dtheta), None, self._terms, None).h.copy()
+        return self._state_terms(theta, self._velocity(dtheta), check_limits).h.copy()
 
     def coriolis_matrix(self, theta: npt.ArrayLike, dtheta: npt.ArrayLike, *, check_limits: bool = True) -> FloatArray:
         """C(theta, dtheta) (n, n) [N m s]: with it dM/dt - 2 C is skew and C dtheta + G = h."""

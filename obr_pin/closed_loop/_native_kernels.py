@@ -17,6 +17,10 @@ The same quantities as the binding form's ``computeAllTerms`` (``tests/test_nati
 them). ``head`` is :attr:`~obr_pin.closed_loop.CompiledClosure.fused_terms`'s tuple: the dynamics
 kernel's leading arrays (placements, velocities, accelerations, the layout, passive, the QR, gamma,
 G, bias, M, nle, g: the NativeModel's views, nle its ``tau``).
+
+numba's cache keys a kernel on its own file only: these kernels call kernels of other modules, so
+after editing one of those, touch this file (or remove its ``__pycache__``) during development; an
+install writes every file anew.
 """
 
 from __future__ import annotations

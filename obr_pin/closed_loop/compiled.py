@@ -9,9 +9,13 @@ Per state, two Pinocchio calls and two compiled kernels (:mod:`obr_pin.closed_lo
    acceleration; the kernel forms gamma, the bias (dG/dt) dtheta, M_a, h_a, g_a and tau_a.
 
 No BLAS, no allocation of results when the caller passes ``out`` buffers (:class:`ActuatedTerms`).
-Where the native shim is built (:mod:`obr_pin.closed_loop.native`), the two Pinocchio calls run on
-its copy of the model from inside the kernels (:mod:`obr_pin.closed_loop._native_kernels`): one
-compiled call a step, the same numbers (``tests/test_native.py``); else through the binding.
+Where the native shim is built (:mod:`obr_pin.closed_loop.native`), Pinocchio runs on its copy of
+the model from inside the kernels (:mod:`obr_pin.closed_loop._native_kernels`), one compiled call a
+step: step 1 as above, step 2 as ``crba``, RNEA at zero acceleration and the generalized gravity
+(the same quantities, three traversals of the tree); :attr:`CompiledClosure.fused_closure` and
+:attr:`CompiledClosure.fused_terms` hand the bound arguments to callers that fuse more (the OBR
+completion and dynamics, :mod:`obr_pin._fused_kernels`). ``tests/test_native.py`` compares the
+two forms; without the shim the binding form runs.
 A ``CompiledClosure`` owns its Pinocchio data and work buffers: it is not thread-safe (one per
 thread), and the arrays it returns without ``out`` are fresh copies.
 """
