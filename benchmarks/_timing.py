@@ -111,7 +111,8 @@ def report(title: str, rows: dict[str, tuple[float, float, float]], aims: dict[s
         verdict = ""
         if aim is not None:
             in_rnea = aim / REFERENCE_RNEA_US
-            verdict = f"{aim:8.0f} {'met' if us <= aim else 'NOT met':8s} {in_rnea:6.1f} {'met' if ratio <= in_rnea else 'NOT met'}"
+            here, there = ("met" if us <= aim else "NOT met"), ("met" if ratio <= in_rnea else "NOT met")
+            verdict = f"{aim:8.0f} {here:8s} {in_rnea:6.1f} {there}"
         print(f"  {name:44s} {us:9.1f} {ratio:8.1f} {verdict}")
     units = [unit for _, _, unit in rows.values()]
     print(f"  (one pin.rnea on the cut-tree model: {statistics.median(units):.2f} us in this run;")
