@@ -33,7 +33,7 @@ from obr_pin.closed_loop import _native_kernels as native_kernels
 from obr_pin.closed_loop import native
 from obr_pin.limits import first_range_violation
 
-__all__ = ["close_fast", "complete_fast", "dynamics_batch", "state_terms"]
+__all__ = ["close_fast", "complete_fast", "complete_with_basis", "dynamics_batch", "state_terms"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -116,6 +116,40 @@ def complete_fast(
     native.forward_kinematics(handle, q)
     largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
     return bool(largest <= tolerance and code == 0)
+
+
+@_jit
+def complete_with_basis(
+    theta: FloatArray,
+    check_limits: bool,
+    neutral: FloatArray,
+    q: FloatArray,
+    seed_head: tuple[Any, ...],
+    seed_tail: tuple[Any, ...],
+    closure: tuple[Any, ...],
+    tolerance: float,
+    after_head: tuple[Any, ...],
+    after_limits: tuple[Any, ...],
+    after_frames: tuple[Any, ...],
+) -> bool:
+    """:func:`complete_fast` with G formed too, from one ``computeJointJacobians`` (its placements
+    serve the residual, the limits and the frames, its Jacobian the closure kernel): the needle
+    Jacobian's completion. False where the caller's Python path must decide."""
+    handle, closed_at = closure[0], closure[-1]
+    q[:] = neutral
+    closed_at[:] = np.nan
+    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
+    if status != ck.OK or not kernels.all_finite(q):
+        return False
+    native.joint_jacobians(handle, q)
+    largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
+    if not (largest <= tolerance and code == 0):
+        return False
+    status, _, _ = kernels.closure(*closure[1:-1])
+    if status != kernels.CLOSED:
+        return False
+    closed_at[:] = q
+    return True
 
 
 @_jit

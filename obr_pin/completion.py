@@ -200,8 +200,10 @@ class Completion:
     def _run_seed(self, theta: FloatArray, check_limits: bool, q: FloatArray) -> tuple[int, int]:
         return ck.seed(theta, *self._seed_head, check_limits, *self._seed_tail, q)
 
-    def complete(self, theta: npt.ArrayLike, check_limits: bool) -> Completed:
-        """The closed configuration and the reported points at ``theta`` (n,) [rad] (cached).
+    def complete(self, theta: npt.ArrayLike, check_limits: bool, *, with_basis: bool = False) -> Completed:
+        """The closed configuration and the reported points at ``theta`` (n,) [rad] (cached); with
+        ``with_basis`` G is formed too where the native shim lets it be in the same compiled call
+        (one ``computeJointJacobians`` serves both; :meth:`closed` forms it otherwise).
 
         Raises:
             InputError: theta of the wrong shape, not finite.
@@ -214,7 +216,9 @@ class Completion:
         cache = self._cache
         if cache is not None and same(self._cache_theta, theta) and (self._cache_checked or not check_limits):
             return cache
-        q = self.close(theta, check_limits)
+        q = self._complete_fused(theta, check_limits, with_basis=True) if with_basis and self.fused else None
+        if q is None:
+            q = self.close(theta, check_limits)
         completed = self._report(q)
         self._cache_theta[:] = theta
         self._cache_checked = check_limits
@@ -289,16 +293,23 @@ class Completion:
         self._remember(theta, q, check_limits)
         return q
 
-    def _complete_fused(self, theta: FloatArray, check_limits: bool) -> FloatArray | None:
-        """:meth:`close` without G on the usual path in one compiled call (the native shim), or None."""
+    def _complete_fused(self, theta: FloatArray, check_limits: bool, *, with_basis: bool = False) -> FloatArray | None:
+        """:meth:`close` on the usual path in one compiled call (the native shim), with G formed when
+        ``with_basis``; None where the Python path must decide."""
         f = self.fused
         assert f is not None
         q = self._neutral.copy()
-        handle, closed_at = f.closure[0], f.closure[-1]
-        if not fused.complete_fast(
-            theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, handle, closed_at, CLOSURE_TOLERANCE,
-            f.after_head, f.after_limits, f.after_frames,
-        ):  # fmt: skip
+        if with_basis:
+            done = fused.complete_with_basis(
+                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure, CLOSURE_TOLERANCE,
+                f.after_head, f.after_limits, f.after_frames,
+            )  # fmt: skip
+        else:
+            done = fused.complete_fast(
+                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure[0], f.closure[-1],
+                CLOSURE_TOLERANCE, f.after_head, f.after_limits, f.after_frames,
+            )  # fmt: skip
+        if not done:
             self._placed_at[:] = np.nan
             return None
         self._placed_at[:] = q

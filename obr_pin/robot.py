@@ -257,7 +257,8 @@ class Robot(RobotDynamics):
             SingularityError: the passive joints are not determined by theta.
         """
         self._require_full("needle_jacobian")
-        tip, direction = self._needle_jacobian_at(self._complete(theta, check_limits))
+        completed = self._completion.complete(theta, flag(check_limits, "check_limits"), with_basis=True)
+        tip, direction = self._needle_jacobian_at(completed)
         return tip.copy(), direction.copy()
 
     def _needle_jacobian_at(self, completed: Completed) -> tuple[FloatArray, FloatArray]:

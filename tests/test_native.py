@@ -142,8 +142,9 @@ def test_the_fused_robot_paths_equal_the_binding_form(monkeypatch: pytest.Monkey
             fast.inverse_dynamics(theta, dtheta, ddtheta), slow.inverse_dynamics(theta, dtheta, ddtheta), rtol=1e-10,
             atol=1e-10,
         )  # fmt: skip
-        tip, _ = fast.needle_jacobian(theta)
-        np.testing.assert_allclose(tip, slow.needle_jacobian(theta)[0], rtol=1e-10, atol=1e-12)
+        fast._completion.clear()  # a new pose: the fused completion with G, not the cache
+        for x, y in zip(fast.needle_jacobian(theta), slow.needle_jacobian(theta), strict=True):
+            np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
 
 
 @needs_shim
