@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin.control._kernels import pd_command
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.robot import Robot
@@ -102,7 +103,6 @@ class JointPD:
             raise InputError(f"gravity must be one of {_GRAVITY}, not {gravity!r}")
         self.gravity = gravity
         self.bias = np.zeros(5) if bias is None else finite_vector(bias, 5, "bias")
-        self._has_bias = bool(np.any(self.bias != 0.0))
         self._inverse_period = 1.0 / self.period
         self.reset()
 
@@ -112,6 +112,8 @@ class JointPD:
         self._previous_t = math.nan
         self.rate = np.zeros(5)
         self._gravity = np.zeros(5)
+        self._no_gravity = np.zeros(5)
+        self._sample = np.zeros(5)  # the previous sample, updated in place by the compiled law
         self.gravity_failures = 0
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> FloatArray:
@@ -122,23 +124,28 @@ class JointPD:
                 f"and {type(reference).__name__}"
             )
         theta = finite_vector(measurement.theta, 5, "measurement.theta")
-        target = reference.theta
-        if self._previous is not None:
+        target = np.ascontiguousarray(reference.theta, dtype=float)
+        has_previous = self._previous is not None
+        if has_previous:
             interval = t - self._previous_t
             if abs(interval - self.period) > 1e-6 * self.period:
                 raise InputError(
                     f"JointPD was built for a period of {self.period:g} s but is called {interval:g} s apart "
                     "(the D term would scale with the mismatch); call reset() after a pause"
                 )
-            difference = (theta - self._previous) * self._inverse_period
-            self.rate = difference if self.blend == 1.0 else self.rate + self.blend * (difference - self.rate)
-        self._previous, self._previous_t = theta.copy(), t
-        tau = self.kp * (target - theta) - self.kd * self.rate
-        if self._has_bias:
-            tau += self.bias
+        gravity = self._no_gravity
         if self.gravity != "none":
-            tau = tau + self._feed_forward(theta if self.gravity == "measured" else target)
-        return self.gear_ratio * tau
+            gravity = self._feed_forward(theta if self.gravity == "measured" else target)
+        # the law in one compiled call, in the order of the module docstring (the bias and a zero G
+        # add exact zeros where absent)
+        rate, command = np.empty(5), np.empty(5)
+        pd_command(
+            theta, target, self._sample, self.rate, has_previous, self._inverse_period, self.blend, self.kp, self.kd,
+            self.bias, gravity, self.gear_ratio, rate, command,
+        )  # fmt: skip
+        self.rate = rate
+        self._previous, self._previous_t = self._sample, t
+        return command
 
     def _feed_forward(self, pose: FloatArray) -> FloatArray:
         try:
