@@ -19,7 +19,7 @@ stepping, exact sticking, no stiff regularisation to resolve), which is what let
 long as the 1 ms control period (the default; the highest tendon mode, ~130 Hz, is then sampled at
 w dt = 0.8, well inside Verlet's stability limit of 2, and its frequency comes out (w dt)^2 / 24 =
 3 % high; ``substeps=4`` makes that 0.2 %). The costs of the 1 ms step (tendon-mode damping low,
-the broadband energy balance) are pinned by ``tests/test_plant.py``; below ~50 Hz the simulation
+the broadband energy balance) are pinned by ``tests/sim/test_mechanics.py``; below ~50 Hz the simulation
 follows the continuous linearised plant to 0.2 % (tested); where the tendon modes themselves
 matter, take ``substeps=4``.
 
