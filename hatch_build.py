@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
+import sysconfig
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -46,4 +47,5 @@ class NativeShimHook(BuildHookInterface):  # type: ignore[type-arg]
         if version != "editable":
             build_data["force_include"][str(built)] = _IN_PACKAGE
         build_data["pure_python"] = False
-        build_data["infer_tag"] = True
+        # the library uses no CPython ABI: any Python 3 on this platform
+        build_data["tag"] = f"py3-none-{sysconfig.get_platform().replace('-', '_').replace('.', '_')}"

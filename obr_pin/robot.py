@@ -164,10 +164,12 @@ class Robot(RobotDynamics):
         self._init_dynamics()
 
     def __reduce__(self) -> tuple[object, ...]:
-        """Pickles as its recipe (URDF, parameters, build) plus the model's inertias, so a robot whose
-        bodies were changed after loading (a simulated as-built robot) travels to workers intact."""
+        """Pickles as its recipe (URDF, parameters, build) plus the model's inertias, armature and
+        gravity, so a robot whose bodies were changed after loading (a simulated as-built robot, an
+        identified armature) travels to workers intact."""
         inertias = [self.model.inertias[j] for j in range(self.model.njoints)]
-        return (_rebuild, (self.urdf, self.params, self.build, self.rotor_as_armature, inertias))
+        physics = (inertias, self.model.armature.copy(), self.model.gravity.vector.copy())
+        return (_rebuild, (self.urdf, self.params, self.build, self.rotor_as_armature, physics))
 
     # ------------------------------------------------------------------ helpers
     def _require_full(self, what: str) -> None:
@@ -307,10 +309,19 @@ class Robot(RobotDynamics):
 
 
 def _rebuild(
-    urdf: str, params: ObrParameters, build: str, rotor_as_armature: bool, inertias: list[pin.Inertia]
+    urdf: str,
+    params: ObrParameters,
+    build: str,
+    rotor_as_armature: bool,
+    physics: tuple[list[pin.Inertia], FloatArray, FloatArray] | list[pin.Inertia],
 ) -> Robot:
-    """A pickled :class:`Robot` rebuilt (see ``Robot.__reduce__``)."""
+    """A pickled :class:`Robot` rebuilt (see ``Robot.__reduce__``; a list alone: the inertias, as
+    pickles of earlier versions carried)."""
     robot = Robot(urdf, params, build=build, rotor_as_armature=rotor_as_armature)
+    inertias, armature, gravity = physics if isinstance(physics, tuple) else (physics, None, None)
     for joint, inertia in enumerate(inertias):
         robot.model.inertias[joint] = inertia
+    if armature is not None and gravity is not None:
+        robot.model.armature = armature
+        robot.model.gravity = pin.Motion(gravity)
     return robot

@@ -22,7 +22,7 @@ from conftest import example_robot_urdf, sample_thetas
 import obr_pin
 from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, constraint_from_frames, native
 from obr_pin.closed_loop._shim import build as shim_build
-from obr_pin.errors import JointLimitError, ModelError, SingularityError
+from obr_pin.errors import InputError, JointLimitError, ModelError, SingularityError
 from obr_pin.sim import as_built
 
 REQUIRED = os.environ.get("OBR_PIN_REQUIRE_NATIVE") == "1"
@@ -205,10 +205,58 @@ def test_models_the_shim_cannot_hold_are_refused_or_fall_back() -> None:
         CompiledClosure(loop, use_native=True)
 
 
+@needs_shim
+def test_a_native_model_is_freed_with_its_last_user() -> None:
+    """The views' owner refers to nothing that refers back: dropping a robot frees its shim (no
+    reference cycle through numpy arrays, which the cycle collector does not track)."""
+    import gc
+    import weakref
+
+    robot = obr_pin.load()
+    owner = weakref.ref(robot._completion.compiled.views._owner)  # type: ignore[union-attr]
+    del robot
+    gc.collect()
+    assert owner() is None
+
+
+@needs_shim
+def test_bad_proximal_settings_are_typed_errors() -> None:
+    robot = obr_pin.load()
+    for proximal in ((1e-12, -1.0, 2), (0.0, 1e-8, 2), (1e-12, 1e-8, 0), (1e-12, 1e-8)):
+        with pytest.raises(InputError, match="proximal"):
+            native.NativeModel(robot.model, robot.constraint_models, proximal=proximal)  # type: ignore[arg-type]
+
+
+@needs_shim
+def test_a_refused_model_says_why() -> None:
+    model = pin.buildSampleModelHumanoidRandom()
+    assert native.native_model(model) is None
+    assert native.last_refusal is not None and "revolute and prismatic" in native.last_refusal
+    loop = ClosedLoopModel(model, [], actuated=list(range(model.nv)))
+    with pytest.raises(ModelError, match="revolute and prismatic"):
+        CompiledClosure(loop, use_native=True)
+
+
+def test_a_pickled_robot_keeps_its_edited_armature_and_gravity() -> None:
+    import pickle
+
+    robot = obr_pin.load()
+    armature = robot.model.armature.copy()
+    armature[robot.loop.actuated] = 0.5
+    robot.model.armature = armature
+    robot.model.gravity = pin.Motion(np.array([0.0, 0.0, -9.7, 0.0, 0.0, 0.0]))
+    copy = pickle.loads(pickle.dumps(robot))
+    np.testing.assert_array_equal(copy.model.armature, armature)
+    np.testing.assert_array_equal(copy.model.gravity.vector, robot.model.gravity.vector)
+    theta = robot.home + 0.02
+    np.testing.assert_allclose(copy.mass_matrix(theta), robot.mass_matrix(theta), rtol=1e-12)
+
+
 def test_the_switch_turns_the_shim_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv(native.SWITCH, "0")
-    assert not native.available()
-    assert native.unavailable_reason() == f"disabled by {native.SWITCH}=0"
+    for value in ("0", "off", "False"):
+        monkeypatch.setenv(native.SWITCH, value)
+        assert not native.available()
+        assert native.unavailable_reason() == f"disabled by {native.SWITCH}={value}"
     assert not obr_pin.load()._completion.compiled.native
 
 

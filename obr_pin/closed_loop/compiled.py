@@ -83,10 +83,11 @@ class CompiledClosure:
         self.tolerance = finite_number(tolerance, "tolerance", low=0.0, low_open=True, unit="m or rad")
         if use_native not in (None, True, False):
             raise InputError(f"use_native must be None, True or False, not {use_native!r}", argument="use_native")
-        self.data = self.model.createData()
+        self.data = self.model.createData()  # the binding form's data (the native form keeps its own)
         shim = native.native_model(self.model) if use_native is not False else None
         if use_native and shim is None:
-            raise ModelError(f"the native shim cannot run this model: {native.unavailable_reason() or 'its joints'}")
+            why = native.unavailable_reason() or native.last_refusal or "it refused the model"
+            raise ModelError(f"the native shim cannot run this model: {why}")
         self.native = shim is not None  # whether Pinocchio runs in the native shim
         self._shim = shim
         self._handle = shim.handle if shim is not None else 0
@@ -187,7 +188,7 @@ class CompiledClosure:
 
     def residual_at(self, q: FloatArray) -> float:
         """The largest loop residual [m, rad] at ``q`` (nq,) from one ``pin.forwardKinematics``
-        (``self.data`` then holds the placements of q; G is not formed: see :meth:`polish`).
+        (:attr:`views` then holds the placements of q; G is not formed: see :meth:`polish`).
 
         Raises:
             InputError: q not finite.
@@ -206,8 +207,8 @@ class CompiledClosure:
         ``max_steps`` Gauss-Newton steps on the passive joints (in place on ``q``) while it is above
         :attr:`tolerance`. Returns the largest residual left [m, rad].
 
-        When it returns at most the tolerance, :attr:`basis` holds G at ``q`` and ``self.data`` its
-        kinematics; the caller decides what a residual above it means.
+        When it returns at most the tolerance, :attr:`basis` holds G at ``q`` and :attr:`views` (and
+        :attr:`jacobian`) its kinematics; the caller decides what a residual above it means.
 
         Raises:
             InputError: q not finite.

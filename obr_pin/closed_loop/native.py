@@ -14,11 +14,15 @@ constraint dynamics against the binding's at a random state (to 1e-12 relative).
 live views into the shim's data, in the layouts of :class:`~obr_pin.closed_loop._views.DataViews`.
 The shim reads the model's inertias, joint placements, armature and gravity from the ``pin.Model``'s
 own memory at every call (and copies them in where they changed): edits of the model in place (an
-identified inertia, a new armature) are followed as the binding follows them. The joint structure
-and the constraints are fixed at construction.
+identified inertia, a new armature) are followed as the binding follows them, as long as they keep
+their sizes: the shim holds the addresses of those arrays, so resizing or replacing them on a built
+model (another armature length, appended inertias, added joints) is not supported, as a built
+robot's Pinocchio data and layout are not either. The joint structure and the constraints are
+fixed at construction.
 
 Where the library is missing (no compiler at install), disabled (``OBR_PIN_NATIVE=0``) or the
-model unsupported, :func:`native_model` returns None and says why in :func:`unavailable_reason`:
+model unsupported, :func:`native_model` returns None and says why (:func:`unavailable_reason`,
+:data:`last_refusal`):
 callers run their numba-and-binding form, which gives the same numbers
 (``tests/test_native.py``). A NativeModel is not thread-safe (one per thread, like a pin.Data).
 """
@@ -38,31 +42,20 @@ import numpy.typing as npt
 import pinocchio as pin
 from numba import types
 
-from obr_pin.errors import ModelError
+from obr_pin.errors import InputError, ModelError
+from obr_pin.validation import count, finite_number
 
-__all__ = [
-    "NativeModel",
-    "all_terms",
-    "available",
-    "constraint_dynamics",
-    "constraints_jacobian",
-    "crba",
-    "forward_kinematics",
-    "gravity",
-    "joint_jacobians",
-    "native_model",
-    "rnea",
-    "unavailable_reason",
-    "velocity_terms",
-]
+__all__ = ["SWITCH", "NativeModel", "available", "native_model", "unavailable_reason"]
 
 FloatArray = npt.NDArray[np.float64]
 
 LIBRARY = Path(__file__).resolve().parent / "_shim" / "libobr_shim.so"
 #: The shim's ABI version this module speaks (``obr_shim_abi()`` in shim.cpp).
-ABI = 4
-#: Set to ``0`` to run the numba-and-binding form even where the library is built.
+ABI = 5
+#: Set to ``0`` (or ``false``, ``off``, ``no``) to run the numba-and-binding form even where the
+#: library is built.
 SWITCH = "OBR_PIN_NATIVE"
+_OFF = ("0", "false", "off", "no")
 _JOINT_TYPES = {
     "JointModelRX": 0,
     "JointModelRY": 1,
@@ -86,7 +79,7 @@ _reason: str | None = None
 def _load() -> ctypes.CDLL | None:
     """The shim, loaded once (also into LLVM's symbol table, for the numba externals), or None."""
     global _library, _reason
-    if os.environ.get(SWITCH, "1").strip() == "0":  # read at every call: a process may switch it
+    if _switched_off():  # read at every call: a process may switch it
         return None
     if _library is not None or _reason is not None:
         return _library
@@ -110,6 +103,7 @@ def _load() -> ctypes.CDLL | None:
     library.obr_shim_add_constraint.restype = number
     library.obr_shim_add_constraint.argtypes = [address, number, number, number, address, address]
     library.obr_shim_add_constraint.argtypes += [ctypes.c_double, ctypes.c_double]
+    library.obr_shim_init_constraints.restype = number
     library.obr_shim_init_constraints.argtypes = [address, ctypes.c_double, ctypes.c_double, number]
     library.obr_shim_array.restype = address
     library.obr_shim_array.argtypes = [address, number]
@@ -120,6 +114,10 @@ def _load() -> ctypes.CDLL | None:
     return library
 
 
+def _switched_off() -> bool:
+    return os.environ.get(SWITCH, "1").strip().lower() in _OFF
+
+
 def available() -> bool:
     """Whether the native shim is built, loadable and enabled."""
     return _load() is not None
@@ -127,15 +125,21 @@ def available() -> bool:
 
 def unavailable_reason() -> str | None:
     """Why the shim is not used (None when it is available)."""
-    if _load() is None and os.environ.get(SWITCH, "1").strip() == "0":
-        return f"disabled by {SWITCH}=0"
+    if _load() is None and _switched_off():
+        return f"disabled by {SWITCH}={os.environ.get(SWITCH)}"
     return _reason
+
+
+#: Why :func:`native_model` last returned None for a model the shim could not hold (None after a success).
+last_refusal: str | None = None
 
 
 # ---------------------------------------------------------------------------- compiled calls
 # Pointers pass as machine integers (``array.ctypes.data``): the same registers as a double* on
-# the x86-64 and AArch64 C ABIs. Each wrapper takes the arrays, so callers cannot pass a dangling
-# address; the arrays must be C-contiguous float64 of the model's sizes (the callers' buffers are).
+# the x86-64 and AArch64 C ABIs. These wrappers check nothing (they are for compiled callers, whose
+# buffers are built for the model): q, v, a must be C-contiguous float64 arrays of the model's
+# sizes and the handle a live NativeModel's. An algorithm that throws in C++ leaves NaN in its
+# results (no exception crosses the C ABI).
 _intp, _void = types.intp, types.void
 _fk: Any = types.ExternalFunction("obr_shim_forward_kinematics", _void(_intp, _intp))
 _jacobians: Any = types.ExternalFunction("obr_shim_joint_jacobians", _void(_intp, _intp))
@@ -208,6 +212,21 @@ def constraints_jacobian(handle: int) -> None:
 
 
 # ---------------------------------------------------------------------------- the model
+class _Handle:
+    """Owns one shim handle (and keeps the source pin.Model alive, whose memory the shim reads):
+    frees it when the last view or NativeModel referring to it goes. It refers to nothing that
+    refers back, so reference counting frees it (numpy arrays are not tracked by the cycle
+    collector: a view -> NativeModel -> view cycle would never be freed)."""
+
+    def __init__(self, library: ctypes.CDLL, handle: int, model: pin.Model) -> None:
+        self.library, self.value, self.model = library, handle, model
+
+    def __del__(self) -> None:
+        if self.value:
+            self.library.obr_shim_free(self.value)
+            self.value = 0
+
+
 class _Memory:
     """A float64 block owned by ``owner`` (a NativeModel, a pin.Model), for numpy (the array's base
     keeps the owner alive)."""
@@ -247,6 +266,11 @@ class NativeModel:
         library = _load()
         if library is None:
             raise ModelError(f"the native shim is not available: {unavailable_reason()}")
+        if not (isinstance(proximal, tuple) and len(proximal) == 3):
+            raise InputError(f"proximal must be (accuracy, mu, iterations), not {proximal!r}", argument="proximal")
+        accuracy = finite_number(proximal[0], "proximal accuracy", low=0.0, low_open=True)
+        mu = finite_number(proximal[1], "proximal mu", low=0.0, low_open=True)
+        iterations = count(proximal[2], "proximal iterations", 1, 10_000)
         self._library = library
         self.handle = 0
         n = model.njoints
@@ -270,14 +294,16 @@ class NativeModel:
         )
         if not handle:
             raise ModelError("the native shim could not build the model (a parent after its child, or no memory)")
+        # the owner of the handle: the views' bases and this object refer to it, it to neither
+        self._owner = _Handle(library, int(handle), model)
         self.handle = int(handle)
         self.nq, self.nv, self.njoints = model.nq, model.nv, n
-        self._model = model  # the shim reads its parameters from this model's memory: keep it alive
         library.obr_shim_bind(self.handle, *_parameter_addresses(model))
         rows = 0
         for c in constraints:
             rows += self._add(c)
-        library.obr_shim_init_constraints(self.handle, float(proximal[0]), float(proximal[1]), int(proximal[2]))
+        if library.obr_shim_init_constraints(self.handle, accuracy, mu, iterations) != 0:
+            raise ModelError(f"Pinocchio refused the constraint dynamics' settings {proximal} or the constraints")
         nv = model.nv
         self.placements = self._view(0, (n, 12))
         self.velocities = self._view(1, (n, 6))
@@ -310,11 +336,11 @@ class NativeModel:
 
     def _view(self, which: int, shape: tuple[int, ...]) -> FloatArray:
         address = self._library.obr_shim_array(self.handle, which)
-        return np.asarray(_Memory(self, int(address), shape))
+        return np.asarray(_Memory(self._owner, int(address), shape))
 
     def _constraint_view(self, index: int, which: int, size: int) -> FloatArray:
         address = self._library.obr_shim_constraint_array(self.handle, index, which)
-        return np.asarray(_Memory(self, int(address), (size,)))
+        return np.asarray(_Memory(self._owner, int(address), (size,)))
 
     def _check(
         self, model: pin.Model, constraints: Sequence[pin.RigidConstraintModel], proximal: tuple[float, float, int]
@@ -364,11 +390,6 @@ class NativeModel:
         errors = [(self.placement_errors[i], datas[i].contact_placement_error.vector) for i in range(len(datas))]
         _agree("placement errors", errors)
 
-    def __del__(self) -> None:
-        if getattr(self, "handle", 0):
-            self._library.obr_shim_free(self.handle)
-            self.handle = 0
-
 
 def native_model(
     model: pin.Model,
@@ -376,15 +397,18 @@ def native_model(
     *,
     proximal: tuple[float, float, int] = (1e-12, 1e-8, 2),
 ) -> NativeModel | None:
-    """A :class:`NativeModel`, or None where the shim is unavailable or cannot hold the model (the
-    reason in :func:`unavailable_reason` or, for the model, in the returned None's stead: callers
-    fall back to the binding)."""
+    """A :class:`NativeModel`, or None where the shim is unavailable (why: :func:`unavailable_reason`)
+    or cannot hold the model (why: :data:`last_refusal`): callers fall back to the binding."""
+    global last_refusal
     if _load() is None:
         return None
     try:
-        return NativeModel(model, constraints, proximal=proximal)
-    except ModelError:
+        shim = NativeModel(model, constraints, proximal=proximal)
+    except ModelError as error:
+        last_refusal = str(error)
         return None
+    last_refusal = None
+    return shim
 
 
 def _address(array: FloatArray) -> int:

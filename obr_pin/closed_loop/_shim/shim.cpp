@@ -139,8 +139,44 @@ namespace obr
 
 #define OBR_EXPORT extern "C" __attribute__((visibility("default")))
 
+namespace obr
+{
+  // No C++ exception may cross the C ABI (it would terminate the interpreter): an algorithm that
+  // throws leaves NaN in every result array instead, which the kernels' finiteness checks turn
+  // into the Python path's typed errors.
+  void poison(Shim & s)
+  {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    Data & d = *s.data;
+    for (std::size_t i = 0; i < d.oMi.size(); ++i)
+    {
+      d.oMi[i].rotation().setConstant(nan);
+      d.oMi[i].translation().setConstant(nan);
+      d.v[i].toVector().setConstant(nan);
+      d.a[i].toVector().setConstant(nan);
+    }
+    d.J.setConstant(nan);
+    d.M.setConstant(nan);
+    d.nle.setConstant(nan);
+    d.g.setConstant(nan);
+    d.tau.setConstant(nan);
+    d.ddq.setConstant(nan);
+    s.constraint_jacobian.setConstant(nan);
+  }
+} // namespace obr
+
+#define OBR_GUARDED(...)                                                                                  \
+  try                                                                                                     \
+  {                                                                                                       \
+    __VA_ARGS__;                                                                                          \
+  }                                                                                                       \
+  catch (...)                                                                                             \
+  {                                                                                                       \
+    obr::poison(s);                                                                                       \
+  }
+
 // The shim's ABI version: Python refuses a library whose version differs from the one it expects.
-OBR_EXPORT int obr_shim_abi() { return 4; }
+OBR_EXPORT int obr_shim_abi() { return 5; }
 
 // A model of njoints joints (joint 0 the universe, its entries ignored). types[i]: 0-2 revolute
 // about x, y, z; 3 revolute about axes[3i:3i+3]; 4-6 prismatic along x, y, z; 7 prismatic along
@@ -228,67 +264,92 @@ OBR_EXPORT int obr_shim_add_constraint(
   if ((dimension != 3 && dimension != 6) || joint1 < 0 || joint2 < 0 || joint1 >= s.model.njoints
       || joint2 >= s.model.njoints)
     return -1;
-  const pinocchio::ContactType type = dimension == 3 ? pinocchio::CONTACT_3D : pinocchio::CONTACT_6D;
-  obr::Constraint c(
-    type, s.model, (pinocchio::JointIndex)joint1, obr::placement(placement1), (pinocchio::JointIndex)joint2,
-    obr::placement(placement2), pinocchio::LOCAL);
-  c.setBaumgarteCorrectorParameters(pinocchio::BaumgarteCorrectorParametersTpl<double>(kp, kd));
-  s.constraints.push_back(c);
-  s.constraint_data.push_back(obr::ConstraintData(c));
+  try
+  {
+    const pinocchio::ContactType type = dimension == 3 ? pinocchio::CONTACT_3D : pinocchio::CONTACT_6D;
+    obr::Constraint c(
+      type, s.model, (pinocchio::JointIndex)joint1, obr::placement(placement1), (pinocchio::JointIndex)joint2,
+      obr::placement(placement2), pinocchio::LOCAL);
+    c.setBaumgarteCorrectorParameters(pinocchio::BaumgarteCorrectorParametersTpl<double>(kp, kd));
+    s.constraints.push_back(c);
+    s.constraint_data.push_back(obr::ConstraintData(c));
+  }
+  catch (...)
+  {
+    return -1;
+  }
   return (int)s.constraints.size() - 1;
 }
 
 // Prepares the constraint dynamics once the constraints are added (proximal settings: absolute
-// accuracy, mu, iterations).
-OBR_EXPORT void obr_shim_init_constraints(void * handle, double accuracy, double mu, int iterations)
+// accuracy, mu, iterations). Returns 0, or -1 where Pinocchio refused them.
+OBR_EXPORT int obr_shim_init_constraints(void * handle, double accuracy, double mu, int iterations)
 {
   obr::Shim & s = *(obr::Shim *)handle;
-  s.settings = pinocchio::ProximalSettingsTpl<double>(accuracy, mu, iterations);
-  pinocchio::initConstraintDynamics(s.model, *s.data, s.constraints, s.constraint_data);
-  int rows = 0;
-  for (const obr::Constraint & c : s.constraints)
-    rows += c.residualSize();
-  s.constraint_jacobian.setZero(rows, s.model.nv);
+  try
+  {
+    s.settings = pinocchio::ProximalSettingsTpl<double>(accuracy, mu, iterations);
+    pinocchio::initConstraintDynamics(s.model, *s.data, s.constraints, s.constraint_data);
+    int rows = 0;
+    for (const obr::Constraint & c : s.constraints)
+      rows += c.residualSize();
+    s.constraint_jacobian.setZero(rows, s.model.nv);
+  }
+  catch (...)
+  {
+    return -1;
+  }
+  return 0;
 }
 
 OBR_EXPORT void obr_shim_forward_kinematics(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::forwardKinematics(s.model, *s.data, obr::In(q, s.model.nq));
+  })
 }
 
 OBR_EXPORT void obr_shim_joint_jacobians(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::computeJointJacobians(s.model, *s.data, obr::In(q, s.model.nq));
+  })
 }
 
 OBR_EXPORT void obr_shim_all_terms(void * handle, const double * q, const double * v)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::computeAllTerms(s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv));
   // the algorithm fills the upper triangle; the binding returns M symmetric, and so does this
   s.data->M.triangularView<Eigen::StrictlyLower>() = s.data->M.transpose().triangularView<Eigen::StrictlyLower>();
+  })
 }
 
 // The CRBA (world convention): placements, the world joint Jacobian J and M (made symmetric).
 OBR_EXPORT void obr_shim_crba(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::crba(s.model, *s.data, obr::In(q, s.model.nq), pinocchio::Convention::WORLD);
   s.data->M.triangularView<Eigen::StrictlyLower>() = s.data->M.transpose().triangularView<Eigen::StrictlyLower>();
+  })
 }
 
 // The generalized gravity g(q) into the g array.
 OBR_EXPORT void obr_shim_gravity(void * handle, const double * q)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::computeGeneralizedGravity(s.model, *s.data, obr::In(q, s.model.nq));
+  })
 }
 
 // The velocity terms at q (placements there already, e.g. by obr_shim_crba): RNEA at zero joint
@@ -298,19 +359,23 @@ OBR_EXPORT void obr_shim_gravity(void * handle, const double * q)
 OBR_EXPORT void obr_shim_velocity_terms(void * handle, const double * q, const double * v)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   obr::Data & d = *s.data;
   pinocchio::rnea(s.model, d, obr::In(q, s.model.nq), obr::In(v, s.model.nv), s.zero);
   for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)s.model.njoints; ++i)
     d.a[i] = d.a_gf[i] + d.oMi[i].actInv(s.model.gravity);
+  })
 }
 
 // RNEA: tau = M a + C v + g into the tau array (the joint velocities into the v array).
 OBR_EXPORT void obr_shim_rnea(void * handle, const double * q, const double * v, const double * a)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::rnea(s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv), obr::In(a, s.model.nv));
+  })
 }
 
 // pinocchio::constraintDynamics with the constraints and settings above; the accelerations land in
@@ -318,10 +383,12 @@ OBR_EXPORT void obr_shim_rnea(void * handle, const double * q, const double * v,
 OBR_EXPORT void obr_shim_constraint_dynamics(void * handle, const double * q, const double * v, const double * tau)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   obr::sync(s);
   pinocchio::constraintDynamics(
     s.model, *s.data, obr::In(q, s.model.nq), obr::In(v, s.model.nv), obr::In(tau, s.model.nv), s.constraints,
     s.constraint_data, s.settings);
+  })
 }
 
 // The constraints' Jacobian (rows x nv, column-major) at the data's present state, into the array
@@ -329,8 +396,10 @@ OBR_EXPORT void obr_shim_constraint_dynamics(void * handle, const double * q, co
 OBR_EXPORT void obr_shim_constraints_jacobian(void * handle)
 {
   obr::Shim & s = *(obr::Shim *)handle;
+  OBR_GUARDED({
   s.constraint_jacobian.setZero();
   pinocchio::getConstraintsJacobian(s.model, *s.data, s.constraints, s.constraint_data, s.constraint_jacobian);
+  })
 }
 
 // Addresses of the data's arrays: 0 oMi (njoints x 12), 1 v (njoints x 6, linear then angular),
