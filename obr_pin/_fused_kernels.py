@@ -34,7 +34,7 @@ from obr_pin.closed_loop import _native_kernels as native_kernels
 from obr_pin.closed_loop import native
 from obr_pin.limits import first_range_violation
 
-__all__ = ["close_fast", "complete_fast", "complete_with_basis", "dynamics_batch", "state_terms"]
+__all__ = ["close_fast", "complete_fast", "dynamics_batch", "state_terms"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -64,6 +64,21 @@ def _passive_within(
 
 
 @_jit
+def _seeded(
+    theta: FloatArray,
+    check_limits: bool,
+    neutral: FloatArray,
+    q: FloatArray,
+    seed_head: tuple[Any, ...],
+    seed_tail: tuple[Any, ...],
+) -> bool:
+    """The closed-form seed of ``theta`` into ``q``: whether it gave a finite configuration."""
+    q[:] = neutral
+    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
+    return status == ck.OK and kernels.all_finite(q)
+
+
+@_jit
 def close_fast(
     theta: FloatArray,
     check_limits: bool,
@@ -76,51 +91,19 @@ def close_fast(
 ) -> bool:
     """The closed q at ``theta`` into ``q`` with G formed, on the usual path: True, or False where
     the caller's Python path must decide (``closed_at`` in ``closure`` then holds NaN)."""
-    handle = closure[0]
     closed_at = closure[-1]
-    q[:] = neutral
-    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
-    if status == ck.OK and kernels.all_finite(q):
-        status, _, _ = native_kernels.closes(handle, q, *closure[1:-1])
-        if status == kernels.CLOSED and _passive_within(q, check_limits, *passive):
-            closed_at[:] = q
-            return True
     closed_at[:] = np.nan
-    return False
+    if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
+        return False
+    status, _, _ = native_kernels.closes(closure[0], q, *closure[1:-1])
+    if status != kernels.CLOSED or not _passive_within(q, check_limits, *passive):
+        return False
+    closed_at[:] = q
+    return True
 
 
 @_jit
 def complete_fast(
-    theta: FloatArray,
-    check_limits: bool,
-    neutral: FloatArray,
-    q: FloatArray,
-    seed_head: tuple[Any, ...],
-    seed_tail: tuple[Any, ...],
-    handle: int,
-    closed_at: FloatArray,
-    tolerance: float,
-    after_head: tuple[Any, ...],
-    after_limits: tuple[Any, ...],
-    after_frames: tuple[Any, ...],
-) -> bool:
-    """The closed q at ``theta`` into ``q`` with the reported frames placed (no G), on the usual path
-    of ``Completion.close``: the seed, ``forwardKinematics`` on the shim's model, and
-    :func:`obr_pin._completion_kernels.after_forward` finding the loops closed to ``tolerance`` and
-    the passive joints within range. False where the caller's Python path must decide. ``after_*``:
-    after_forward's arguments before q, between q and ``check_limits``, after it."""
-    q[:] = neutral
-    closed_at[:] = np.nan  # the data will hold q's placements, not a G
-    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
-    if status != ck.OK or not kernels.all_finite(q):
-        return False
-    native.forward_kinematics(handle, q)
-    largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
-    return bool(largest <= tolerance and code == 0)
-
-
-@_jit
-def complete_with_basis(
     theta: FloatArray,
     check_limits: bool,
     neutral: FloatArray,
@@ -132,24 +115,31 @@ def complete_with_basis(
     after_head: tuple[Any, ...],
     after_limits: tuple[Any, ...],
     after_frames: tuple[Any, ...],
+    with_basis: bool,
 ) -> bool:
-    """:func:`complete_fast` with G formed too, from one ``computeJointJacobians`` (its placements
-    serve the residual, the limits and the frames, its Jacobian the closure kernel): the needle
-    Jacobian's completion. False where the caller's Python path must decide."""
+    """The closed q at ``theta`` into ``q`` with the reported frames placed, on the usual path of
+    ``Completion.close``: the seed, ``forwardKinematics`` on the shim's model (with ``with_basis``
+    ``computeJointJacobians``, whose Jacobian then serves the closure kernel that forms G: the
+    needle Jacobian's completion), and :func:`obr_pin._completion_kernels.after_forward` finding the
+    loops closed to ``tolerance`` and the passive joints within range. False where the caller's
+    Python path must decide. ``after_*``: after_forward's arguments before q, between q and
+    ``check_limits``, after it; ``closure``: as :func:`close_fast`'s."""
     handle, closed_at = closure[0], closure[-1]
-    q[:] = neutral
     closed_at[:] = np.nan
-    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
-    if status != ck.OK or not kernels.all_finite(q):
+    if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
         return False
-    native.joint_jacobians(handle, q)
+    if with_basis:
+        native.joint_jacobians(handle, q)
+    else:
+        native.forward_kinematics(handle, q)
     largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
     if not (largest <= tolerance and code == 0):
         return False
-    status, _, _ = kernels.closure(*closure[1:-1])
-    if status != kernels.CLOSED:
-        return False
-    closed_at[:] = q
+    if with_basis:
+        status, _, _ = kernels.closure(*closure[1:-1])
+        if status != kernels.CLOSED:
+            return False
+        closed_at[:] = q
     return True
 
 
@@ -175,9 +165,7 @@ def state_terms(
     """The closed q at ``theta`` into ``q`` and M_a, h_a, g_a (tau_a with ``with_acceleration``) of
     one state on the usual path: True, or False where the caller's Python path must decide.
     ``terms``: :attr:`~obr_pin.closed_loop.CompiledClosure.fused_terms`."""
-    q[:] = neutral
-    status, _ = ck.seed(theta, *seed_head, check_limits, *seed_tail, q)  # type: ignore[call-arg]
-    if status != ck.OK or not kernels.all_finite(q):
+    if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
         closure[-1][:] = np.nan
         return False
     status = native_kernels.closed_terms(

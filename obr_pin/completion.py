@@ -299,16 +299,10 @@ class Completion:
         f = self.fused
         assert f is not None
         q = self._neutral.copy()
-        if with_basis:
-            done = fused.complete_with_basis(
-                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure, CLOSURE_TOLERANCE,
-                f.after_head, f.after_limits, f.after_frames,
-            )  # fmt: skip
-        else:
-            done = fused.complete_fast(
-                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure[0], f.closure[-1],
-                CLOSURE_TOLERANCE, f.after_head, f.after_limits, f.after_frames,
-            )  # fmt: skip
+        done = fused.complete_fast(
+            theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure, CLOSURE_TOLERANCE,
+            f.after_head, f.after_limits, f.after_frames, with_basis,
+        )  # fmt: skip
         if not done:
             self._placed_at[:] = np.nan
             return None

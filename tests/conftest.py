@@ -6,9 +6,11 @@ import importlib.metadata
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import obr_pin
+from obr_pin.closed_loop import ClosedLoopModel, constraint_from_frames
 from obr_pin.sampling import random_thetas
 from obr_pin.sim import PlantParameters, as_built, nominal
 
@@ -53,3 +55,20 @@ def example_robot_urdf(relative: str) -> Path:
         if str(file).endswith(relative):
             return Path(str(distribution.locate_file(file)))
     raise FileNotFoundError(relative)
+
+
+def pinned_ur5() -> tuple[ClosedLoopModel, np.ndarray]:
+    """A UR5 whose tool flange is held at the point it has at q0 (the wrist actuated, the arm
+    passive): a generic 3-DOF closed chain, and q0 (6,) [rad]."""
+    model = pin.buildModelFromUrdf(str(example_robot_urdf("ur_description/urdf/ur5_robot.urdf")))
+    q0 = np.array([0.3, -1.2, 1.5, -1.0, -1.4, 0.2])
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q0)
+    tool = model.getFrameId("tool0")
+    model.addFrame(
+        pin.Frame("anchor", 0, 0, pin.SE3(np.eye(3), data.oMf[tool].translation.copy()), pin.FrameType.OP_FRAME)
+    )
+    loop = ClosedLoopModel(
+        model, [constraint_from_frames(model, "anchor", "tool0", pin.ContactType.CONTACT_3D)], [3, 4, 5]
+    )
+    return loop, q0

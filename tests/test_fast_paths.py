@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import example_robot_urdf, sample_thetas
+from conftest import pinned_ur5, sample_thetas
 
 import obr_pin
-from obr_pin.closed_loop import ActuatedTerms, ClosedLoopModel, CompiledClosure, constraint_from_frames
+from obr_pin.closed_loop import ActuatedTerms, CompiledClosure
 
 STATES = 1000
 
@@ -149,17 +149,7 @@ def test_one_stage_builds_use_the_same_fast_path() -> None:
 def test_compiled_closure_on_a_ur5_pinned_to_a_point() -> None:
     """The fast path is generic: a UR5 whose tool flange is held at a point (the wrist actuated, the
     arm passive, as in test_closed_loop.py), compared with the reference methods."""
-    model = pin.buildModelFromUrdf(str(example_robot_urdf("ur_description/urdf/ur5_robot.urdf")))
-    q0 = np.array([0.3, -1.2, 1.5, -1.0, -1.4, 0.2])
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q0)
-    tool = model.getFrameId("tool0")
-    model.addFrame(
-        pin.Frame("anchor", 0, 0, pin.SE3(np.eye(3), data.oMf[tool].translation.copy()), pin.FrameType.OP_FRAME)
-    )
-    loop = ClosedLoopModel(
-        model, [constraint_from_frames(model, "anchor", "tool0", pin.ContactType.CONTACT_3D)], [3, 4, 5]
-    )
+    loop, q0 = pinned_ur5()
     compiled = CompiledClosure(loop, tolerance=1e-12)
     rng = np.random.default_rng(9)
     for _ in range(50):

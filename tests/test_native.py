@@ -17,10 +17,10 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import example_robot_urdf, sample_thetas
+from conftest import pinned_ur5, sample_thetas
 
 import obr_pin
-from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, constraint_from_frames, native
+from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, native
 from obr_pin.closed_loop._shim import build as shim_build
 from obr_pin.errors import InputError, JointLimitError, ModelError, SingularityError
 from obr_pin.sim import as_built
@@ -80,26 +80,11 @@ def test_every_algorithm_of_the_shim_equals_the_binding(which: str) -> None:
             np.testing.assert_allclose(shim.placement_errors[i], datas[i].contact_placement_error.vector, atol=1e-12)
 
 
-def _pinned_ur5() -> tuple[ClosedLoopModel, np.ndarray]:
-    model = pin.buildModelFromUrdf(str(example_robot_urdf("ur_description/urdf/ur5_robot.urdf")))
-    q0 = np.array([0.3, -1.2, 1.5, -1.0, -1.4, 0.2])
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q0)
-    tool = model.getFrameId("tool0")
-    model.addFrame(
-        pin.Frame("anchor", 0, 0, pin.SE3(np.eye(3), data.oMf[tool].translation.copy()), pin.FrameType.OP_FRAME)
-    )
-    loop = ClosedLoopModel(
-        model, [constraint_from_frames(model, "anchor", "tool0", pin.ContactType.CONTACT_3D)], [3, 4, 5]
-    )
-    return loop, q0
-
-
 @needs_shim
 def test_the_compiled_closure_gives_the_same_numbers_natively_and_through_the_binding() -> None:
     """Generic (a UR5 pinned at its tool) and OBR's loops: polish, G, and M_a, h_a, g_a, tau_a."""
     robot = obr_pin.load()
-    ur5, q0 = _pinned_ur5()
+    ur5, q0 = pinned_ur5()
     rng = np.random.default_rng(5)
     cases = [(robot.loop, [robot.complete(t) for t in sample_thetas(robot, rng, 200)])]
     starts = [q0 + np.r_[0, 0, 0, rng.normal(0.0, 0.2, 3)] for _ in range(50)]
