@@ -228,8 +228,8 @@ class _Handle:
 
 
 class _Memory:
-    """A float64 block owned by ``owner`` (a NativeModel, a pin.Model), for numpy (the array's base
-    keeps the owner alive)."""
+    """A float64 block owned by ``owner`` (a shim's _Handle, a pin.Model), for numpy (the array's
+    base keeps the owner alive)."""
 
     def __init__(self, owner: object, address: int, shape: tuple[int, ...]) -> None:
         self.owner = owner
@@ -263,6 +263,8 @@ class NativeModel:
         *,
         proximal: tuple[float, float, int] = (1e-12, 1e-8, 2),
     ) -> None:
+        if not isinstance(model, pin.Model):
+            raise InputError(f"model must be a pinocchio.Model, not {type(model).__name__}", argument="model")
         library = _load()
         if library is None:
             raise ModelError(f"the native shim is not available: {unavailable_reason()}")

@@ -249,8 +249,16 @@ OBR_EXPORT void obr_shim_bind(
     s.sizes[k] = sizes[k];
     total += sizes[k];
   }
-  s.snapshot.assign(total, std::numeric_limits<double>::quiet_NaN());  // NaN: the first call copies
-  obr::sync(s);
+  try
+  {
+    s.snapshot.assign(total, std::numeric_limits<double>::quiet_NaN());  // NaN: the first call copies
+    obr::sync(s);
+  }
+  catch (...)  // no memory for the snapshot: follow nothing (the model as built)
+  {
+    for (int k = 0; k < 4; ++k)
+      s.source[k] = nullptr;
+  }
 }
 
 // Adds a loop constraint, expressed in its LOCAL frame: dimension 3 (a point) or 6 (a weld)
