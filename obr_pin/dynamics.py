@@ -16,7 +16,7 @@ seeded states, ``benchmarks/dynamics.py`` times them.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -59,6 +59,12 @@ class RobotDynamics:
         self._zero = np.zeros(n)
         self._checked_out: ActuatedTerms | None = None  # the last out buffers that passed _check_out
         self._q_work = np.zeros(self.model.nq)
+        fused = self._completion.fused  # the fused kernel's bound arguments between the state's and the outputs
+        self._fused_bound: tuple[Any, ...] | None = None
+        if fused is not None:
+            neutral, seed_head, seed_tail, closure, passive = fused[:5]
+            terms = self._completion.compiled.fused_terms
+            self._fused_bound = (neutral, self._q_work, seed_head, seed_tail, closure, passive, terms)
 
     def _fused(
         self, theta: FloatArray, velocity: FloatArray, acceleration: FloatArray | None, checked: bool,
@@ -67,15 +73,12 @@ class RobotDynamics:
         """One state's closure and dynamics in one compiled call where the native shim runs
         (:mod:`obr_pin._fused_kernels`): True when it took the usual path (results in ``out`` and
         ``torque``), False where the Python path must decide (or without the shim)."""
-        completion = self._completion
-        if completion.fused is None:
+        bound = self._fused_bound
+        if bound is None:
             return False
-        neutral, seed_head, seed_tail, closure, passive = completion.fused[:5]
-        q = self._q_work
-        done = fused_kernels.state_terms(
-            theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None,
-            checked, neutral, q, seed_head, seed_tail, closure, passive, completion.compiled.fused_terms,
-            out.M, out.h, out.G, torque,
+        done = fused_kernels.state_terms(  # type: ignore[call-arg]
+            theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None, checked,
+            *bound, out.M, out.h, out.G, torque,
         )  # fmt: skip
         return bool(done)  # (the completion's frame buffers are untouched: no bookkeeping there)
 
