@@ -195,6 +195,12 @@ class Robot(RobotDynamics):
         return self.params.theta_upper[self._axis_numbers]
 
     @property
+    def native(self) -> bool:
+        """Whether this robot's compiled paths call Pinocchio in the native shim (else through the
+        binding: the same numbers, slower; ``obr_pin.closed_loop.native.unavailable_reason()``)."""
+        return self._completion.compiled.native
+
+    @property
     def limits(self) -> Limits:
         """The mechanical limits (:class:`~obr_pin.limits.Limits`): the one rule every check uses."""
         return self.layout.limits

@@ -20,8 +20,7 @@ import pytest
 from conftest import pinned_ur5, sample_thetas
 
 import obr_pin
-from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, native
-from obr_pin.closed_loop._shim import build as shim_build
+from obr_pin.closed_loop import ClosedLoopModel, CompiledClosure, native, native_model
 from obr_pin.errors import InputError, JointLimitError, ModelError, SingularityError
 from obr_pin.sim import as_built
 
@@ -42,7 +41,7 @@ def test_the_shim_is_there_where_ci_requires_it() -> None:
 def test_every_algorithm_of_the_shim_equals_the_binding(which: str) -> None:
     robot = obr_pin.load() if which == "nominal" else as_built(seed=3).robot()
     model, constraints = robot.model, robot.constraint_models
-    shim = native.NativeModel(model, constraints)
+    shim = native_model.NativeModel(model, constraints)
     data = model.createData()
     models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
     for c in constraints:
@@ -112,14 +111,15 @@ def test_the_fused_robot_paths_equal_the_binding_form(monkeypatch: pytest.Monkey
     monkeypatch.setenv(native.SWITCH, "0")
     slow = obr_pin.load()
     monkeypatch.delenv(native.SWITCH)
-    assert fast._completion.fused is not None and slow._completion.fused is None
+    assert fast.native and not slow.native
     rng = np.random.default_rng(7)
     thetas = np.array(sample_thetas(fast, rng, 300))
     dthetas, ddthetas = rng.uniform(-2, 2, thetas.shape), rng.uniform(-20, 20, thetas.shape)
     a, b = fast.dynamics_batch(thetas, dthetas), slow.dynamics_batch(thetas, dthetas)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10)
-    for theta, dtheta, ddtheta in zip(thetas[:100], dthetas, ddthetas, strict=False):
+    others = np.array(sample_thetas(fast, rng, 100))  # new poses for the needle Jacobian (no cached completion)
+    for theta, dtheta, ddtheta, other in zip(thetas[:100], dthetas, ddthetas, others, strict=False):
         np.testing.assert_array_equal(fast.complete(theta), slow.complete(theta))
         for x, y in zip(fast.dynamics(theta, dtheta), slow.dynamics(theta, dtheta), strict=True):
             np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-10)
@@ -127,8 +127,7 @@ def test_the_fused_robot_paths_equal_the_binding_form(monkeypatch: pytest.Monkey
             fast.inverse_dynamics(theta, dtheta, ddtheta), slow.inverse_dynamics(theta, dtheta, ddtheta), rtol=1e-10,
             atol=1e-10,
         )  # fmt: skip
-        fast._completion.clear()  # a new pose: the fused completion with G, not the cache
-        for x, y in zip(fast.needle_jacobian(theta), slow.needle_jacobian(theta), strict=True):
+        for x, y in zip(fast.needle_jacobian(other), slow.needle_jacobian(other), strict=True):
             np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-12)
 
 
@@ -182,8 +181,8 @@ def test_a_batch_hands_the_states_off_the_usual_path_to_the_python_path() -> Non
 def test_models_the_shim_cannot_hold_are_refused_or_fall_back() -> None:
     model = pin.buildSampleModelHumanoidRandom()  # a free flyer and spherical joints
     with pytest.raises(ModelError, match="1-DOF revolute and prismatic"):
-        native.NativeModel(model)
-    assert native.native_model(model) is None
+        native_model.NativeModel(model)
+    assert native_model.native_model(model) is None
     loop = ClosedLoopModel(model, [], actuated=list(range(model.nv)))
     assert not CompiledClosure(loop).native
     with pytest.raises(ModelError, match="cannot run this model"):
@@ -195,13 +194,14 @@ def test_a_native_model_is_freed_with_its_last_user() -> None:
     """The views' owner refers to nothing that refers back: dropping a robot frees its shim (no
     reference cycle through numpy arrays, which the cycle collector does not track)."""
     import gc
-    import weakref
 
+    gc.collect()
+    before = native_model.live_models()
     robot = obr_pin.load()
-    owner = weakref.ref(robot._completion.compiled.views._owner)  # type: ignore[union-attr]
+    assert native_model.live_models() > before
     del robot
     gc.collect()
-    assert owner() is None
+    assert native_model.live_models() == before
 
 
 @needs_shim
@@ -209,14 +209,14 @@ def test_bad_proximal_settings_are_typed_errors() -> None:
     robot = obr_pin.load()
     for proximal in ((1e-12, -1.0, 2), (0.0, 1e-8, 2), (1e-12, 1e-8, 0), (1e-12, 1e-8)):
         with pytest.raises(InputError, match="proximal"):
-            native.NativeModel(robot.model, robot.constraint_models, proximal=proximal)  # type: ignore[arg-type]
+            native_model.NativeModel(robot.model, robot.constraint_models, proximal=proximal)  # type: ignore[arg-type]
 
 
 @needs_shim
 def test_a_refused_model_says_why() -> None:
     model = pin.buildSampleModelHumanoidRandom()
-    assert native.native_model(model) is None
-    assert native.last_refusal is not None and "revolute and prismatic" in native.last_refusal
+    assert native_model.native_model(model) is None
+    assert native_model.last_refusal is not None and "revolute and prismatic" in native_model.last_refusal
     loop = ClosedLoopModel(model, [], actuated=list(range(model.nv)))
     with pytest.raises(ModelError, match="revolute and prismatic"):
         CompiledClosure(loop, use_native=True)
@@ -242,14 +242,13 @@ def test_the_switch_turns_the_shim_off(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.setenv(native.SWITCH, value)
         assert not native.available()
         assert native.unavailable_reason() == f"disabled by {native.SWITCH}={value}"
-    assert not obr_pin.load()._completion.compiled.native
+    assert not obr_pin.load().native
 
 
 def test_the_build_says_what_is_missing(tmp_path) -> None:
-    with pytest.raises(shim_build.BuildError, match="no C\\+\\+ compiler 'no-such-compiler'"):
-        shim_build.build(tmp_path / "lib.so", compiler="no-such-compiler", quiet=True)
+    """The rebuild command (README) without a compiler: a clear message and exit status 1."""
     done = subprocess.run(
         [sys.executable, "-m", "obr_pin.closed_loop._shim.build", "--output", str(tmp_path / "x.so"), "--compiler",
          "no-such-compiler"], capture_output=True, text=True, check=False,
     )  # fmt: skip
-    assert done.returncode == 1 and "no C++ compiler" in done.stderr
+    assert done.returncode == 1 and "no C++ compiler 'no-such-compiler'" in done.stderr

@@ -25,7 +25,9 @@ Modules: :mod:`~obr_pin.closed_loop.model` (:class:`ClosedLoopModel`, the per-ca
 :mod:`~obr_pin.closed_loop.compiled` (:class:`CompiledClosure`, the fast path), and private
 compiled arithmetic without BLAS: ``_kernels`` (residual, Jacobian, G), ``_dynamics_kernels``
 (gamma, bias, the projected dynamics), ``_linalg`` (QR, Cholesky, LU, damped least squares),
-``_views`` (numpy views on ``pin.Data``).
+``_views`` (numpy views on ``pin.Data``); where it is built, the native shim calls Pinocchio from
+those kernels: :mod:`~obr_pin.closed_loop.native` (the library and the compiled calls),
+:mod:`~obr_pin.closed_loop.native_model` (a model rebuilt there), ``_native_kernels``.
 """
 
 from obr_pin.closed_loop.compiled import ActuatedTerms, CompiledClosure

@@ -31,7 +31,7 @@ import pinocchio as pin
 from obr_pin.closed_loop import _dynamics_kernels as dynamics_kernels
 from obr_pin.closed_loop import _kernels as kernels
 from obr_pin.closed_loop import _native_kernels as native_kernels
-from obr_pin.closed_loop import native
+from obr_pin.closed_loop import native, native_model
 from obr_pin.closed_loop._views import DataViews
 from obr_pin.closed_loop.model import ClosedLoopModel
 from obr_pin.errors import ConvergenceError, InputError, ModelError, SingularityError
@@ -84,14 +84,16 @@ class CompiledClosure:
         if use_native not in (None, True, False):
             raise InputError(f"use_native must be None, True or False, not {use_native!r}", argument="use_native")
         self.data = self.model.createData()  # the binding form's data (the native form keeps its own)
-        shim = native.native_model(self.model) if use_native is not False else None
+        shim = native_model.native_model(self.model) if use_native is not False else None
         if use_native and shim is None:
-            why = native.unavailable_reason() or native.last_refusal or "it refused the model"
+            why = native.unavailable_reason() or native_model.last_refusal or "it refused the model"
             raise ModelError(f"the native shim cannot run this model: {why}")
         self.native = shim is not None  # whether Pinocchio runs in the native shim
         self._shim = shim
         self._handle = shim.handle if shim is not None else 0
-        self.views: DataViews | native.NativeModel = shim if shim is not None else DataViews(self.model, self.data)
+        self.views: DataViews | native_model.NativeModel = (
+            shim if shim is not None else DataViews(self.model, self.data)
+        )
         # persistent numpy views of J, M, nle, g (allocated once)
         source = shim if shim is not None else self.data
         self._jacobian, self._mass, self._nle, self._gravity = source.J, source.M, source.nle, source.g
