@@ -170,10 +170,6 @@ class CompiledClosure:
         actuated acceleration (na,), torque (na,)), for the callers of :attr:`fused_closure`."""
         return self._terms_head, self.velocity, self._no_acceleration, self._torque
 
-    def invalidate(self) -> None:
-        """Forget which q G belongs to (after a caller ran the kernels on these buffers itself)."""
-        self._closed_at[:] = np.nan
-
     def forward(self, q: FloatArray) -> None:
         """``pin.forwardKinematics`` at the checked ``q`` (nq,) into :attr:`views` (G not formed)."""
         if self._handle:
