@@ -170,6 +170,15 @@ class CompiledClosure:
         actuated acceleration (na,), torque (na,)), for the callers of :attr:`fused_closure`."""
         return self._terms_head, self.velocity, self._no_acceleration, self._torque
 
+    @property
+    def residual_arguments(self) -> tuple[object, ...]:
+        """For compiled callers of the residual (native shim only): (handle, placements, the layout's
+        six arrays, the residual buffer): ``native.forward_kinematics(handle, q)`` then
+        ``_kernels.residual(placements, *layout, residual)`` is :meth:`residual_at` without its checks."""
+        if not self._handle:
+            raise ModelError("residual_arguments needs the native shim (this closure runs through the binding)")
+        return (self._handle, self.views.placements, *self._layout, self.residual)
+
     def forward(self, q: FloatArray) -> None:
         """``pin.forwardKinematics`` at the checked ``q`` (nq,) into :attr:`views` (G not formed)."""
         if self._handle:

@@ -15,6 +15,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin._law_kernels import pd_command
+
 __all__ = [
     "clip_mask",
     "computed_torque_command",
@@ -42,39 +44,6 @@ def rate_step(
         a = blend[i]
         out[i] = difference if a == 1.0 else rate[i] + a * (difference - rate[i])
         previous[i] = theta[i]
-
-
-@_jit
-def pd_command(
-    theta: FloatArray,
-    target: FloatArray,
-    previous: FloatArray,
-    rate: FloatArray,
-    has_previous: bool,
-    inverse_period: float,
-    blend: float,
-    kp: FloatArray,
-    kd: FloatArray,
-    bias: FloatArray,
-    gravity: FloatArray,
-    gear_ratio: FloatArray,
-    rate_out: FloatArray,
-    out: FloatArray,
-) -> None:
-    """:class:`~obr_pin.control.JointPD`'s law per axis, in its order: with a previous sample the
-    rate (theta - previous) / T (blended: rate + a (difference - rate)) into ``rate_out`` (else
-    ``rate`` is kept), previous <- theta, then u = r (Kp (target - theta) - Kd rate + bias + G)."""
-    for i in range(theta.shape[0]):
-        new_rate = rate[i]
-        if has_previous:
-            difference = (theta[i] - previous[i]) * inverse_period
-            new_rate = difference if blend == 1.0 else rate[i] + blend * (difference - rate[i])
-        rate_out[i] = new_rate
-        previous[i] = theta[i]
-        tau = kp[i] * (target[i] - theta[i]) - kd[i] * new_rate
-        tau = tau + bias[i]
-        tau = tau + gravity[i]
-        out[i] = gear_ratio[i] * tau
 
 
 @_jit

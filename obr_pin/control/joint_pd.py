@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin.control._kernels import pd_command
+from obr_pin._law_kernels import LAW_PD, CompiledLaw, pd_command
 from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.robot import Robot
@@ -108,13 +108,18 @@ class JointPD:
 
     def reset(self) -> None:
         """Forget the previous sample (the rate restarts from zero) and the last gravity torque."""
-        self._previous: FloatArray | None = None
         self._previous_t = math.nan
-        self.rate = np.zeros(5)
+        # the law's state, edited in place by the compiled law (here and in a rig's compiled loop):
+        # the previous sample, the rate, (1 once there is a previous sample)
+        self._state = np.zeros((3, 5))
         self._gravity = np.zeros(5)
         self._no_gravity = np.zeros(5)
-        self._sample = np.zeros(5)  # the previous sample, updated in place by the compiled law
         self.gravity_failures = 0
+
+    @property
+    def rate(self) -> FloatArray:
+        """The (filtered) rate of the last update [rad/s] (a copy)."""
+        return self._state[1].copy()
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> FloatArray:
         """Motor torques (5,) [N m] for the measured link angles and the reference at time t [s]."""
@@ -125,7 +130,8 @@ class JointPD:
             )
         theta = finite_vector(measurement.theta, 5, "measurement.theta")
         target = np.ascontiguousarray(reference.theta, dtype=float)
-        has_previous = self._previous is not None
+        state = self._state
+        has_previous = bool(state[2, 0])
         if has_previous:
             interval = t - self._previous_t
             if abs(interval - self.period) > 1e-6 * self.period:
@@ -138,14 +144,27 @@ class JointPD:
             gravity = self._feed_forward(theta if self.gravity == "measured" else target)
         # the law in one compiled call, in the order of the module docstring (the bias and a zero G
         # add exact zeros where absent)
-        rate, command = np.empty(5), np.empty(5)
+        command = np.empty(5)
         pd_command(
-            theta, target, self._sample, self.rate, has_previous, self._inverse_period, self.blend, self.kp, self.kd,
-            self.bias, gravity, self.gear_ratio, rate, command,
+            theta, target, state[0], state[1], has_previous, self._inverse_period, self.blend, self.kp, self.kd,
+            self.bias, gravity, self.gear_ratio, state[1], command,
         )  # fmt: skip
-        self.rate = rate
-        self._previous, self._previous_t = self._sample, t
+        state[2, 0] = 1.0
+        self._previous_t = t
         return command
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law for a rig's compiled loop (:mod:`obr_pin._law_kernels`), sharing this controller's
+        state; None where the feed-forward needs the model every period (``gravity`` not "none")."""
+        if self.gravity != "none":
+            return None
+        parameters = np.zeros((6, 5))
+        parameters[:5] = self.kp, self.kd, self.bias, self._no_gravity, self.gear_ratio
+        parameters[5, :2] = self._inverse_period, self.blend
+        return CompiledLaw(LAW_PD, parameters, self._state, self._finish)
+
+    def _finish(self, t: float) -> None:
+        self._previous_t = t
 
     def _feed_forward(self, pose: FloatArray) -> FloatArray:
         try:

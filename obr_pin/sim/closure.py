@@ -6,7 +6,8 @@ stabilisation); integration leaves a small residual each step. After every step:
 * **positions**: one Newton step on the passive joints pulls q back to the loops, using the
   residual the dynamics call has just computed at the new q (:func:`obr_pin.sim._kernels.loop_residual`,
   tested equal to ``ClosedLoopModel.residual``) and the pseudo-inverse of the passive block of the
-  constraint Jacobian from a recent pose (refreshed every :data:`REFRESH_PERIODS` periods); the
+  constraint Jacobian from a recent pose (refreshed at the state before a period, every
+  :data:`REFRESH_PERIODS` periods: ``Mechanics.begin_period``); the
   largest residual before the pull-back is kept as ``step_excursion``. A residual above 1e-6 m (a
   step the pull-back cannot absorb) gets a full projection of q and v instead.
 * **velocities**: v is projected onto the constraints' tangent space, v_p <- v_p - P (J v), with J
@@ -27,7 +28,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from obr_pin.closed_loop import ClosedLoopModel
+from obr_pin.closed_loop.compiled import CompiledClosure
 from obr_pin.closed_loop.model import full_column_rank_pinv
+from obr_pin.closed_loop.native import constraints_jacobian
+from obr_pin.closed_loop.native_model import NativeModel
+from obr_pin.errors import InputError
 from obr_pin.sim import _kernels
 
 __all__ = ["CHECK_PERIODS", "REFRESH_PERIODS", "LoopKeeper"]
@@ -51,6 +56,8 @@ class LoopKeeper:
         constraints, constraint_data: the plant's own Pinocchio constraint models and data (the
             ones its dynamics call fills).
         data: the Pinocchio data of the plant's dynamics call.
+        native: the plant's model in the native shim, if its dynamics call is the shim's: the
+            constraint data and Jacobian are then read from there.
     """
 
     def __init__(
@@ -59,6 +66,7 @@ class LoopKeeper:
         constraints: pin.StdVec_RigidConstraintModel,
         constraint_data: pin.StdVec_RigidConstraintData,
         data: pin.Data,
+        native: NativeModel | None = None,
     ) -> None:
         self.loop = loop
         self._model, self._data = loop.model, data
@@ -70,15 +78,25 @@ class LoopKeeper:
         self._velocity_error = np.zeros(loop.residual_size)
         self._sizes = np.zeros(2)
         self._jacobian_args = (loop.model, data, constraints, constraint_data)
+        self.native = native
+        # the loop's kinematics for the refreshes and checks: the residual and its Jacobian at a
+        # state from one compiled call (the shim's, where the dynamics are the shim's)
+        self._closure = CompiledClosure(loop, tolerance=_FULL_PROJECTION_ABOVE, use_native=native is not None)
         # views into the constraint data the dynamics call fills (they share its memory: read once)
         front, back, needle = self._data_list
-        self._views = (
+        self._views: tuple[FloatArray, ...] = (
             front.oMc1.rotation,
             front.contact_placement_error.linear,
             back.oMc1.rotation,
             back.contact_placement_error.linear,
             needle.contact_placement_error.vector,
         )
+        if native is not None:  # the shim's: rotations column-major, errors (linear, angular)
+            frames, errors = native.constraint_frames, native.placement_errors
+            self._views = (
+                frames[0][:9].reshape((3, 3), order="F"), errors[0][:3],
+                frames[1][:9].reshape((3, 3), order="F"), errors[1][:3], errors[2],
+            )  # fmt: skip
         self.reset()
 
     def reset(self) -> None:
@@ -87,28 +105,70 @@ class LoopKeeper:
         self._keep_args: tuple[tuple[object, ...], tuple[object, ...]] | None = None
         self._velocity_pinv: FloatArray | None = None
         self._refreshed_at = -(10**9)
-        self.step_excursion = 0.0  # largest residual within a step, before the pull-back [m]
-        self.drift = 0.0  # largest residual of the state between periods [m] (checked every CHECK_PERIODS)
-        self.velocity_error = 0.0  # largest |J v| a step left before its projection [m/s, rad/s]
+        # largest residual within a step, before the pull-back [m]; largest |J v| a step left before its
+        # projection [m/s, rad/s] (an array: the compiled segment loop updates it too)
+        # and the largest residual of the state between periods [m] (checked every CHECK_PERIODS)
+        self.figures = np.zeros(3)
+
+    @property
+    def step_excursion(self) -> float:
+        """The largest loop residual within a step, before its pull-back [m]."""
+        return float(self.figures[0])
+
+    @property
+    def drift(self) -> float:
+        """The largest loop residual of the state between periods [m] (checked every CHECK_PERIODS)."""
+        return float(self.figures[2])
+
+    @property
+    def velocity_error(self) -> float:
+        """The largest |J v| a step left before its projection [m/s, rad/s]."""
+        return float(self.figures[1])
 
     def refresh(self, q: FloatArray, tick: int) -> None:
         """Recompute both pseudo-inverses at the closed ``q`` (the dynamics data must hold ``q``)."""
-        closure = self.loop.closure_basis(q)
-        self._position_pinv = np.ascontiguousarray(closure.pseudo_inverse)
-        local = pin.getConstraintsJacobian(self._model, self._data, self._constraints, self._constraint_data)
+        self._closure.polish(np.array(q), max_steps=0)  # the residual Jacobian at q (SingularityError)
+        jacobian = self._closure.constraint_jacobian
+        self._position_pinv = full_column_rank_pinv(jacobian[:, self._passive], self.loop.singular_tolerance)
+        local = self.constraint_jacobian()
         self._velocity_pinv = full_column_rank_pinv(local[:, self._passive], self.loop.singular_tolerance)
         self._refreshed_at = tick
         self._keep_args = None  # the kernel's argument tuples hold the pseudo-inverses: rebuild them
 
+    def refresh_needed(self, tick: int) -> bool:
+        """Whether a period starting at ``tick`` refreshes the pseudo-inverses first."""
+        return self._position_pinv is None or tick - self._refreshed_at >= REFRESH_PERIODS
+
+    def refresh_due(self) -> int | None:
+        """The tick from which a step refreshes the pseudo-inverses (None: the next step does)."""
+        if self._position_pinv is None:
+            return None
+        return self._refreshed_at + REFRESH_PERIODS
+
+    def segment_arguments(self) -> tuple[object, ...] | None:
+        """The keeper's arrays for :func:`obr_pin.sim._kernels.segment.run_segment` (its ``keep``
+        tuple), or None without the native shim or before the first refresh."""
+        if self.native is None or self._position_pinv is None or self._velocity_pinv is None:
+            return None
+        return (
+            *self._views, self._residual, self._position_pinv, self._passive, self.native.constraint_jacobian,
+            self._velocity_pinv, self._velocity_error, _FULL_PROJECTION_ABOVE, self._sizes, self.figures,
+            *self._closure.residual_arguments, _STATE_TOLERANCE,
+        )  # fmt: skip
+
+    def constraint_jacobian(self) -> FloatArray:
+        """The constraint Jacobian (rows, nv) at the state of the last dynamics call (LOCAL frames;
+        the shim's live view where the dynamics are the shim's)."""
+        if self.native is not None:
+            constraints_jacobian(self.native.handle)
+            return self.native.constraint_jacobian
+        return pin.getConstraintsJacobian(*self._jacobian_args)
+
     def residual_from_dynamics(self) -> FloatArray:
         """The loop residual (12,) at the configuration of the last dynamics call, read from the
         constraint data it filled (``ClosedLoopModel.residual``'s convention; no kinematics pass)."""
-        front, back, needle = self._data_list
         residual = np.empty(self.loop.residual_size)
-        _kernels.loop_residual(
-            front.oMc1.rotation, front.contact_placement_error.linear, back.oMc1.rotation,
-            back.contact_placement_error.linear, needle.contact_placement_error.vector, residual,
-        )  # fmt: skip
+        _kernels.loop_residual(*self._views, residual)  # type: ignore[call-arg]
         return residual
 
     def after_step(self, q: FloatArray, v: FloatArray, tick: int) -> tuple[FloatArray, str | None, bool]:
@@ -120,7 +180,7 @@ class LoopKeeper:
             if the state diverged, and whether a full projection replaced the Newton step (the
             caller's cached forces are then stale).
         """
-        if self._position_pinv is None or tick - self._refreshed_at >= REFRESH_PERIODS:
+        if self._position_pinv is None:  # a caller that did not refresh before the period
             self.refresh(q, tick)
         assert self._position_pinv is not None and self._velocity_pinv is not None
         if self._keep_args is None or self._keep_args[0][8] is not q or self._keep_args[1][1] is not v:
@@ -128,13 +188,14 @@ class LoopKeeper:
                 (*self._views, self._residual, self._position_pinv, self._passive, q),
                 (self._velocity_pinv, v, self._velocity_error, _FULL_PROJECTION_ABOVE, self._sizes),
             )
-        jacobian = pin.getConstraintsJacobian(*self._jacobian_args)
+        jacobian = self.constraint_jacobian()
         _kernels.keep_closed(*self._keep_args[0], jacobian, *self._keep_args[1])  # type: ignore[call-arg, arg-type]
         size, velocity = self._sizes
-        if size > self.step_excursion:
-            self.step_excursion = size
-        if velocity > self.velocity_error:
-            self.velocity_error = velocity
+        figures = self.figures
+        if size > figures[0]:
+            figures[0] = size
+        if velocity > figures[1]:
+            figures[1] = velocity
         if size <= _FULL_PROJECTION_ABOVE:
             return q, None, False
         if not math.isfinite(size):
@@ -150,11 +211,15 @@ class LoopKeeper:
 
         Returns the (possibly corrected) q and whether it changed."""
         changed = False
+        figures = self.figures
         for _ in range(3):
-            residual = self.loop.residual(q)
-            size = float(np.max(np.abs(residual)))
-            if size > self.drift:
-                self.drift = size
+            try:
+                size = self._closure.residual_at(q)
+            except InputError:  # not finite: the next step's pull-back ends the run
+                return q, changed
+            residual = self._closure.residual.copy()
+            if size > figures[2]:
+                figures[2] = size
             if size <= _STATE_TOLERANCE:
                 return q, changed
             self.refresh(q, tick)

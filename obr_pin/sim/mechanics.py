@@ -36,8 +36,11 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from obr_pin.closed_loop.native import constraint_dynamics
+from obr_pin.closed_loop.native_model import native_model
 from obr_pin.errors import ModelError
 from obr_pin.sim import _kernels
+from obr_pin.sim._kernels.segment import needle_tip as _native_tip
 from obr_pin.sim.closure import CHECK_PERIODS, LoopKeeper
 from obr_pin.sim.parameters import PlantParameters
 
@@ -95,7 +98,11 @@ class Mechanics:
         if layout != [(pin.ContactType.CONTACT_3D, local)] * 2 + [(pin.ContactType.CONTACT_6D, local)]:
             raise ModelError(f"the plant expects OBR's loops (two LOCAL points, one LOCAL weld), not {layout}")
         self._settings = pin.ProximalSettings(*PROXIMAL_SETTINGS)
-        self.keeper = LoopKeeper(self.robot.loop, self._constraints, self._constraint_data, self.data)
+        # the same model and constraints in the native shim (None where it is unavailable): the
+        # dynamics call, the constraint Jacobian and the tip from compiled code, so that a period
+        # run in Python and one run in the compiled segment loop (obr_pin.sim.segment) are the same
+        self.native = native_model(model, list(self._constraints), proximal=PROXIMAL_SETTINGS)
+        self.keeper = LoopKeeper(self.robot.loop, self._constraints, self._constraint_data, self.data, self.native)
         self.axes = self.robot.loop.actuated.astype(np.int64)
         self._tip_frame = model.getFrameId("needle_tip")
         # passive joints with stops that end a run: rhombus vertices (openings), gimbals, needle slide
@@ -126,7 +133,11 @@ class Mechanics:
         self._work_motors = np.zeros((4, 5))  # angle, w_half, w_predicted, tendon at the end
         self._end_stop = np.zeros(5)
         self._end_contact = np.zeros(5, dtype=np.int64)
-        self._ddq = self.data.ddq  # a view: constraintDynamics writes the accelerations there
+        # a view: constraintDynamics writes the accelerations there
+        self._ddq = self.data.ddq if self.native is None else self.native.ddq
+        tip = model.frames[self._tip_frame]
+        self._tip_parent = int(tip.parentJoint)
+        self._tip_placement = np.concatenate([tip.placement.rotation.ravel(order="F"), tip.placement.translation])
         # the state lives in fixed buffers (placements and corrections copy into them), so that the
         # compiled calls of a step take argument tuples built once (attribute lookups cost ~2 us a step)
         nv = model.nv
@@ -134,6 +145,9 @@ class Mechanics:
         self.motor_angle, self.motor_speed, self.tendon = np.zeros(5), np.zeros(5), np.zeros(5)
         self.stop_torque, self.contact = np.zeros(5), np.zeros(5, dtype=np.int64)
         self._torque = np.zeros(5)  # the applied motor torques of the period
+        # (1 where _link, tendon, stop_torque and the start loss hold the forces at the state, else 0;
+        # the dampers' power at the state [W])
+        self._start = np.zeros(2)
         self.energy_book = np.zeros(3)  # input work, friction loss, damping loss (tendons and stops) [J]
         links, motors = self._work_links, self._work_motors
         self._v_predicted = links[2]
@@ -142,10 +156,14 @@ class Mechanics:
             self.drive, self._friction, self.axes, self._stops, links, motors, self.energy_book, self._q_next,
             self._joint_torque, self._end_stop, self._end_contact,
         )  # fmt: skip
-        self._dynamics_args = (
+        self._dynamics_args: tuple[object, ...] = (
             model, self.data, self._q_next, self._v_predicted, self._joint_torque, self._constraints,
             self._constraint_data, self._settings,
         )  # fmt: skip
+        self._dynamics_call = pin.constraintDynamics
+        if self.native is not None:
+            self._dynamics_call = constraint_dynamics
+            self._dynamics_args = (self.native.handle, self._q_next, self._v_predicted, self._joint_torque)
         self._end_head = (links, self._ddq, motors, self._torque, self.dt, self.drive, self._friction, self.energy_book)
         self._end_tail = (
             self.v, self._link, self.motor_angle, self.motor_speed, self.tendon, self.stop_torque, self._end_stop,
@@ -165,8 +183,7 @@ class Mechanics:
         self.motor_angle[:] = motor_angle
         for buffer in (self.motor_speed, self.tendon, self.stop_torque, self.contact, self._link, self.energy_book):
             buffer[:] = 0
-        self._start_loss = 0.0
-        self._start_valid = False  # whether _link, tendon, stop_torque, _start_loss hold the forces at the state
+        self._start[:] = 0.0
         self.crash: str | None = None
         self.crash_axis: int | None = None  # 1-5 when an axis's stop was hit too fast
         self.contacts: list[Contact] = []  # contacts begun since the caller last emptied the list
@@ -181,19 +198,19 @@ class Mechanics:
     def slip_tendon(self, axis: int, angle: float) -> None:
         """Let the tendon of ``axis`` (0-4) slip by ``angle`` [rad, motor side] (a fault)."""
         self.drive[4, axis] += angle
-        self._start_valid = False
+        self._start[0] = 0.0
 
     def block(self, axis: int, lower: float, upper: float) -> None:
         """Stops for ``axis`` (0-4) at [lower, upper] [rad] (a fault: an obstacle blocking the link)."""
         self._stops[0, axis], self._stops[1, axis] = lower, upper
-        self._start_valid = False
+        self._start[0] = 0.0
 
     def restore(self) -> None:
         """Undo faults: the drawn stops, no tendon slip."""
         s = self.params.stops
         self._stops[0], self._stops[1] = s.lower, s.upper
         self.drive[4] = 0.0
-        self._start_valid = False
+        self._start[0] = 0.0
 
     @property
     def theta(self) -> FloatArray:
@@ -222,6 +239,10 @@ class Mechanics:
 
     def needle_tip(self) -> FloatArray:
         """True needle tip [m, {B}]."""
+        if self.native is not None:
+            tip = np.empty(3)
+            _native_tip(self.native.handle, self.q, self.native.placements, self._tip_parent, self._tip_placement, tip)
+            return tip
         pin.forwardKinematics(self.model, self.data, self.q)
         return pin.updateFramePlacement(self.model, self.data, self._tip_frame).translation.copy()
 
@@ -229,18 +250,52 @@ class Mechanics:
     def advance(self, torque: FloatArray) -> None:
         """One control period under the applied motor torques ``torque`` (5,) [N m]."""
         self._torque[:] = torque
+        self.begin_period()
         for _ in range(self.substeps):
             self._substep()
             if self.crash is not None:
                 return
         self.tick += 1
+        if not _kernels.within(self.q, *self._passive_checked):
+            self.crash = self._passive_crash()
+            return
+        self.end_period()
+
+    def begin_period(self) -> None:
+        """Before a period's steps: the loop keeper's pseudo-inverses refreshed at the state where due
+        (every REFRESH_PERIODS periods; the dynamics call at the state fills the constraint data the
+        refresh reads)."""
+        if self.keeper.refresh_needed(self.tick):
+            self._dynamics(self.q, self.v)
+            self.keeper.refresh(self.q, self.tick)
+
+    def end_period(self) -> None:
+        """After a period (its tick counted): the loop check every CHECK_PERIODS periods."""
         if self.tick % CHECK_PERIODS == 0:
             q, changed = self.keeper.check(self.q, self.tick)
             if changed:
                 self.q[:] = q
-                self._start_valid = False
-        if not _kernels.within(self.q, *self._passive_checked):
-            self.crash = self._passive_crash()
+                self._start[0] = 0.0
+
+    def segment_arguments(self) -> tuple[object, ...] | None:
+        """The mechanics' arrays for :func:`obr_pin.sim._kernels.segment.run_segment` (its ``mech``
+        tuple; live: the kernel advances this state), or None without the native shim."""
+        if self.native is None:
+            return None
+        links, motors = self._work_links, self._work_motors
+        return (
+            self.native.handle, self.q, self.v, self._link, self.motor_angle, self.motor_speed, self.tendon,
+            self.stop_torque, self.contact, self._torque, self.dt, self.substeps, self.drive, self._friction,
+            self.axes, self._stops, links, motors, self.energy_book, self._q_next, self._joint_torque,
+            self._end_stop, self._end_contact, self._ddq, self._start, *self._passive_checked,
+        )  # fmt: skip
+
+    def tip_arguments(self) -> tuple[object, ...] | None:
+        """(placements, parent joint, placement in it) of the needle tip for the compiled loop, or None
+        without the native shim."""
+        if self.native is None:
+            return None
+        return self.native.placements, self._tip_parent, self._tip_placement
 
     def _forces(self, q: FloatArray, v: FloatArray, motor_angle: FloatArray, motor_speed: FloatArray,
                 tendon: FloatArray, stop_torque: FloatArray, contact: npt.NDArray[np.int64]) -> float:  # fmt: skip
@@ -253,10 +308,14 @@ class Mechanics:
         closed-loop dynamics call (its settings, its Baumgarte gains; it fills the constraint data the
         loop keeper reads). Does not change the state."""
         np.copyto(self._joint_torque, joint_torque)
-        return self._dynamics(q, v)
+        return self._dynamics(q, v).copy()
 
     def _dynamics(self, q: FloatArray, v: FloatArray) -> FloatArray:
-        """The links' accelerations (nv,) under ``_joint_torque``: Pinocchio's closed-loop dynamics."""
+        """The links' accelerations (nv,) under ``_joint_torque``: Pinocchio's closed-loop dynamics
+        (a view of the dynamics' data)."""
+        if self.native is not None:
+            constraint_dynamics(self.native.handle, q, v, self._joint_torque)
+            return self._ddq
         return pin.constraintDynamics(
             self.model, self.data, q, v, self._joint_torque, self._constraints, self._constraint_data, self._settings
         )
@@ -280,16 +339,17 @@ class Mechanics:
         friction loss exactly (J/2 (w1^2 - w0^2) = impulse x mean speed); the dampers' losses are
         integrated by the trapezoidal rule. The arithmetic is compiled (:mod:`obr_pin.sim._kernels`).
         """
-        if not self._start_valid:
-            self._start_loss = self._forces(
+        start = self._start
+        if start[0] == 0.0:
+            start[1] = self._forces(
                 self.q, self.v, self.motor_angle, self.motor_speed, self.tendon, self.stop_torque, self.contact
             )
             self._link[:] = self._dynamics(self.q, self.v)
-            self._start_valid = True
+            start[0] = 1.0
         end_loss = _kernels.begin_step(*self._begin_args)
-        pin.constraintDynamics(*self._dynamics_args)
-        changed = _kernels.end_step(*self._end_head, self._start_loss, end_loss, *self._end_tail)
-        self._start_loss = end_loss
+        self._dynamics_call(*self._dynamics_args)
+        changed = _kernels.end_step(*self._end_head, start[1], end_loss, *self._end_tail)
+        start[1] = end_loss
         if changed:
             self._contact_changed()
         q, crash, projected = self.keeper.after_step(self._q_next, self.v, self.tick)
@@ -297,7 +357,7 @@ class Mechanics:
         if crash is not None:
             self.crash = crash
         if projected:
-            self._start_valid = False
+            self._start[0] = 0.0
 
     def _contact_changed(self) -> None:
         """Contacts that began this step: a crash if faster than the stops allow."""

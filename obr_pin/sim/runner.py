@@ -27,6 +27,7 @@ from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.io import check_writable
 from obr_pin.sim import _kernels
 from obr_pin.sim.faults import BlockedAxis, EncoderJump, Fault, FrozenEncoder, TendonSlip, TorqueSpike, describe
+from obr_pin.sim.segment import Segments
 from obr_pin.sim.truth import TruthRecord, truth_path
 from obr_pin.validation import finite_vector
 
@@ -168,81 +169,105 @@ class _Run:
         plant.mechanics.contacts.clear()
 
     def loop(self, checkpoint: int, target: object, bar: object) -> None:
-        plant, b, mechanics = self.plant, self.buffers, self.plant.mechanics
-        controller, source = self.controller, self.experiment.reference
-        period, samples, tip_every, capture_every = (
-            plant.control_period,
-            self.samples,
-            self.tip_every,
-            self.capture_every,
-        )
-        encoders, axes, conversion = plant.encoders, mechanics.axes, self.experiment.conversion
-        previous_limited = np.zeros(5, dtype=np.bool_)
-        tick_of_bar = max(1, samples // 200)
-        update = controller.update  # type: ignore[attr-defined]
-        b.t[:] = np.arange(samples) * period
-        tabled = isinstance(source, ReferenceTable | HeldReference)
-        if tabled:  # the whole reference is known: fill its channels at once
-            self._fill_reference(source)  # type: ignore[arg-type]
-        reference_theta, reference_rate, reference_acceleration = b.reference, b.rate, b.acceleration
-        has_rate = not tabled or isinstance(source, HeldReference) or source.dtheta is not None  # type: ignore[union-attr]
-        has_acceleration = (
-            not tabled or isinstance(source, HeldReference) or source.ddtheta is not None  # type: ignore[union-attr]
-        )
-        noisy = encoders.noise_counts > 0.0
-        for k in range(samples):
-            t = b.t[k]
-            counts, theta = np.empty(5, dtype=np.int64), np.empty(5)
-            _kernels.sense(
-                mechanics.motor_angle, encoders.zero, encoders.counts_per_rad, self._zero, self._resolution, counts,
-                theta, b.counts[k],
-            )  # fmt: skip
-            if noisy:
-                counts += np.round(encoders.noise(5)).astype(np.int64)
-                b.counts[k] = counts
-                theta = conversion.theta(counts)
-            if self._due and k >= self._due[0][0]:
-                self._strike(k)
-            if self._encoder_faulty:
-                counts = self._fault_counts(counts)
-                b.counts[k] = counts
-                theta = conversion.theta(counts)
-            if tabled:
-                reference = Reference.trusted(
-                    reference_theta[k].copy(),  # copies: the controller may edit them
-                    reference_rate[k].copy() if has_rate else None,
-                    reference_acceleration[k].copy() if has_acceleration else None,
-                )
-            else:
-                reference = reference_at(source, k, t)
-                reference_theta[k] = reference.theta
-                reference_rate[k] = np.nan if reference.dtheta is None else reference.dtheta
-                reference_acceleration[k] = np.nan if reference.ddtheta is None else reference.ddtheta
-            command = finite_vector(
-                update(t, Measurement(counts, theta), reference), 5, "the controller's motor torque"
-            ).copy()  # the controller may keep and edit its array
-            _kernels.record_state(
-                k, mechanics.q, mechanics.v, axes, mechanics.motor_angle, mechanics.motor_speed, mechanics.tendon,
-                mechanics.stop_torque, command, b.theta, b.dtheta, b.motor_angle, b.motor_speed, b.tendon, b.stop,
-                b.command,
-            )  # fmt: skip
-            if k % tip_every == 0:
-                b.tip_t[k // tip_every], b.tip[k // tip_every] = t, mechanics.needle_tip()
-            if capture_every and k % capture_every == 0:
-                plant.mocap.capture(t, mechanics.q)
-            disturbance = self._disturbance(k) if self._spikes else None
-            derating = plant._advance(command, b.applied[k], b.limited[k], disturbance)
-            self.done = k + 1
-            if _kernels.limiting_began(b.limited[k], previous_limited) or derating or mechanics.contacts:
-                self._rig_events(k, t + period, derating)
-            if mechanics.crash is not None:
-                self.crash = mechanics.crash
-                self.events.append(Event(t + period, "crash", mechanics.crash, mechanics.crash_axis))
+        """Every period: stretches in the compiled loop where it can take them
+        (:class:`~obr_pin.sim.segment.Segments`), the rest one by one in :meth:`_period`."""
+        self._prepare()
+        samples = self.samples
+        segments = Segments.for_run(self)
+        tick_of_bar, shown = max(1, samples // 200), 0
+        k = 0
+        while k < samples:
+            if segments is not None:
+                reached, python = segments.advance(k, samples if target is None else (k // checkpoint + 1) * checkpoint)
+                if reached > k:
+                    k = self.done = reached
+                    shown = self._after(k, checkpoint, target, bar, tick_of_bar, shown)
+                if not python or k >= samples:
+                    continue
+            crashed = self._period(k)
+            k += 1
+            if crashed:
                 break
-            if bar is not None and (k + 1) % tick_of_bar == 0:
-                bar.update(round(tick_of_bar * period, 3))  # type: ignore[attr-defined]
-            if target is not None and (k + 1) % checkpoint == 0 and k + 1 < self.samples:
-                self.save(target, partial="checkpoint: the run went on")
+            shown = self._after(k, checkpoint, target, bar, tick_of_bar, shown)
+
+    def _after(self, done: int, checkpoint: int, target: object, bar: object, tick_of_bar: int, shown: int) -> int:
+        """The progress bar and the checkpoints once ``done`` periods ran; returns the bar's ticks shown."""
+        if bar is not None and done // tick_of_bar > shown:
+            bar.update(round((done // tick_of_bar - shown) * tick_of_bar * self.plant.control_period, 3))  # type: ignore[attr-defined]
+            shown = done // tick_of_bar
+        if target is not None and done % checkpoint == 0 and done < self.samples:
+            self.save(target, partial="checkpoint: the run went on")
+        return shown
+
+    def _prepare(self) -> None:
+        """The run's constant inputs: the time channel, a reference known in advance."""
+        b, source = self.buffers, self.experiment.reference
+        b.t[:] = np.arange(self.samples) * self.plant.control_period
+        self.tabled = isinstance(source, ReferenceTable | HeldReference)
+        if self.tabled:  # the whole reference is known: fill its channels at once
+            self._fill_reference(source)  # type: ignore[arg-type]
+        self._has_rate = not self.tabled or isinstance(source, HeldReference) or source.dtheta is not None  # type: ignore[union-attr]
+        self._has_acceleration = (
+            not self.tabled or isinstance(source, HeldReference) or source.ddtheta is not None  # type: ignore[union-attr]
+        )
+        self.noisy = self.plant.encoders.noise_counts > 0.0
+        self.previous_limited = np.zeros(5, dtype=np.bool_)
+
+    def _period(self, k: int) -> bool:
+        """Period k in Python (see the module docstring); returns whether the robot crashed in it."""
+        plant, b, mechanics, conversion = self.plant, self.buffers, self.plant.mechanics, self.experiment.conversion
+        encoders, period = plant.encoders, plant.control_period
+        t = b.t[k]
+        counts, theta = np.empty(5, dtype=np.int64), np.empty(5)
+        _kernels.sense(
+            mechanics.motor_angle, encoders.zero, encoders.counts_per_rad, self._zero, self._resolution, counts, theta,
+            b.counts[k],
+        )  # fmt: skip
+        if self.noisy:
+            counts += np.round(encoders.noise(5)).astype(np.int64)
+            b.counts[k] = counts
+            theta = conversion.theta(counts)
+        if self._due and k >= self._due[0][0]:
+            self._strike(k)
+        if self._encoder_faulty:
+            counts = self._fault_counts(counts)
+            b.counts[k] = counts
+            theta = conversion.theta(counts)
+        if self.tabled:
+            reference = Reference.trusted(
+                b.reference[k].copy(),  # copies: the controller may edit them
+                b.rate[k].copy() if self._has_rate else None,
+                b.acceleration[k].copy() if self._has_acceleration else None,
+            )
+        else:
+            reference = reference_at(self.experiment.reference, k, t)
+            b.reference[k] = reference.theta
+            b.rate[k] = np.nan if reference.dtheta is None else reference.dtheta
+            b.acceleration[k] = np.nan if reference.ddtheta is None else reference.ddtheta
+        command = finite_vector(
+            self.controller.update(t, Measurement(counts, theta), reference),  # type: ignore[attr-defined]
+            5,
+            "the controller's motor torque",
+        ).copy()  # the controller may keep and edit its array
+        _kernels.record_state(
+            k, mechanics.q, mechanics.v, mechanics.axes, mechanics.motor_angle, mechanics.motor_speed,
+            mechanics.tendon, mechanics.stop_torque, command, b.theta, b.dtheta, b.motor_angle, b.motor_speed,
+            b.tendon, b.stop, b.command,
+        )  # fmt: skip
+        if k % self.tip_every == 0:
+            b.tip_t[k // self.tip_every], b.tip[k // self.tip_every] = t, mechanics.needle_tip()
+        if self.capture_every and k % self.capture_every == 0:
+            plant.mocap.capture(t, mechanics.q)
+        disturbance = self._disturbance(k) if self._spikes else None
+        derating = plant._advance(command, b.applied[k], b.limited[k], disturbance)
+        self.done = k + 1
+        if _kernels.limiting_began(b.limited[k], self.previous_limited) or derating or mechanics.contacts:
+            self._rig_events(k, t + period, derating)
+        if mechanics.crash is not None:
+            self.crash = mechanics.crash
+            self.events.append(Event(t + period, "crash", mechanics.crash, mechanics.crash_axis))
+            return True
+        return False
 
     def _fill_reference(self, source: ReferenceTable | HeldReference) -> None:
         """The channels of a reference known in advance, all rows at once (a table holds its last row)."""
