@@ -160,6 +160,7 @@ class _Run:
         self.controller_events: list[Event] = []
         self.limit_edges = 0
         self.crash: str | None = None
+        self.segments: Segments | None = None  # the compiled stretches, where the run takes them
         conversion = experiment.conversion
         self._zero = np.ascontiguousarray(conversion.theta_at_zero)
         self._resolution = np.ascontiguousarray(conversion.link_resolution)
@@ -173,7 +174,7 @@ class _Run:
         (:class:`~obr_pin.sim.segment.Segments`), the rest one by one in :meth:`_period`."""
         self._prepare()
         samples = self.samples
-        segments = Segments.for_run(self)
+        segments = self.segments = Segments.for_run(self)
         tick_of_bar, shown = max(1, samples // 200), 0
         k = 0
         while k < samples:
@@ -414,6 +415,7 @@ class _Run:
                 "work_in_j": plant.work_in,
                 "dissipated_j": plant.dissipated,
                 "substeps": plant.substeps,
+                "compiled_periods": 0 if self.segments is None else self.segments.periods,
                 "crash": self.crash,
                 "faults": [describe(f) for f in self.faults],
                 "torque_rms": np.sqrt(np.mean(applied**2, axis=0)).tolist() if n else [0.0] * 5,

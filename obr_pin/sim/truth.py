@@ -45,7 +45,8 @@ class TruthRecord:
         tip_t, tip: (M,) [s] and (M, 3) [m, {B}] the true needle tip.
         parameters: the simulated robot's parameter set (JSON form).
         facts: loop-closure figures (``drift_max_m``, ``step_excursion_max_m``,
-            ``velocity_error_max``), energy (``work_in_j``, ``dissipated_j``), ``crash``.
+            ``velocity_error_max``), energy (``work_in_j``, ``dissipated_j``), ``crash``,
+            ``compiled_periods`` (how many periods ran in the compiled loop, :mod:`obr_pin.sim.segment`).
     """
 
     run_id: str

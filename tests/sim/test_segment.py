@@ -1,0 +1,164 @@
+"""The compiled segment loop (``obr_pin.sim.segment``) runs the Python loop's periods, bit for bit.
+
+Each case runs one experiment twice on fresh plants of the same parameters: with the controller as
+given (its compiled law: segments) and wrapped so that it offers none (every period in the Python
+loop). Recordings, truth records and events must be identical: both routes run the same kernels
+on the same state, so any difference is a bug, not rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import obr_pin
+from obr_pin.closed_loop import native
+from obr_pin.control import JointPD
+from obr_pin.errors import InputError
+from obr_pin.experiment import HeldReference, Measurement, Recording, Reference, ReferenceTable
+from obr_pin.sim import Plant, TruthRecord, as_built, nominal
+from obr_pin.sim.faults import BlockedAxis, TorqueSpike
+
+pytestmark = pytest.mark.skipif(not native.available(), reason=f"native shim: {native.unavailable_reason()}")
+
+_RECORDED = ("t", "reference", "reference_rate", "counts", "command", "applied", "limited")
+_TRUE = ("theta", "dtheta", "motor_angle", "motor_speed", "tendon_torque", "stop_torque", "tip_t", "tip")
+
+
+class Hidden:
+    """A controller without a compiled law: the rig runs every period in Python."""
+
+    def __init__(self, controller: JointPD) -> None:
+        self.controller, self.period = controller, controller.period
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def update(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
+        return self.controller.update(t, measurement, reference)
+
+
+def _pd(plant: Plant, *, kp: object = 3.0, kd: object = 0.08, gravity: str = "none") -> JointPD:
+    model = obr_pin.load(**nominal().load_arguments)
+    return JointPD(
+        model, plant.design_conversion().gear_ratio, kp=kp, kd=kd, rate_cutoff=20.0, gravity=gravity,  # type: ignore[arg-type]
+        bias=model.gravity_torque(model.home),
+    )  # fmt: skip
+
+
+def _sines(seconds: float, amplitude_deg: float = 5.0, hz: float = 0.5) -> ReferenceTable:
+    t = np.arange(round(seconds * 1e3)) * 1e-3
+    home, omega, amplitude = np.deg2rad(obr_pin.HOME_DEG), 2 * np.pi * hz, np.deg2rad(amplitude_deg)
+    phase = np.arange(5)  # the axes out of step
+    return ReferenceTable(
+        home + amplitude * np.sin(omega * t[:, None] + phase),
+        dtheta=amplitude * omega * np.cos(omega * t[:, None] + phase),
+    )
+
+
+def _both(seed: int, reference: object, seconds: float, *, substeps: int = 1, kp: object = 3.0, **options: object):
+    runs = []
+    for hide in (False, True):
+        plant = Plant(as_built(seed=seed), substeps=substeps)
+        controller = _pd(plant, kp=kp)
+        given = Hidden(controller) if hide else controller
+        recording = plant.run(given, reference, seconds, progress=False, **options)  # type: ignore[arg-type]
+        assert plant.last_truth is not None
+        runs.append((recording, plant.last_truth, plant))
+    return runs
+
+
+def _assert_same(first: tuple[Recording, TruthRecord, Plant], second: tuple[Recording, TruthRecord, Plant]) -> None:
+    (recording_a, truth_a, plant_a), (recording_b, truth_b, plant_b) = first, second
+    for name in _RECORDED:
+        np.testing.assert_array_equal(getattr(recording_a, name), getattr(recording_b, name), err_msg=name)
+    for name in _TRUE:
+        np.testing.assert_array_equal(getattr(truth_a, name), getattr(truth_b, name), err_msg=name)
+    facts_a, facts_b = dict(truth_a.facts), dict(truth_b.facts)
+    facts_a.pop("compiled_periods"), facts_b.pop("compiled_periods")
+    assert facts_a == facts_b
+    assert recording_a.events == recording_b.events
+    assert np.array_equal(plant_a.q, plant_b.q) and np.array_equal(plant_a.v, plant_b.v)
+    assert plant_a.time == plant_b.time
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_segments_run_the_python_loops_periods(seed: int) -> None:
+    seconds = 1.5
+    compiled, python = _both(seed, _sines(seconds), seconds)
+    _assert_same(compiled, python)
+    samples = len(compiled[0].t)
+    # every period but those of the pseudo-inverses' refresh (1 in REFRESH_PERIODS) runs compiled
+    assert compiled[1].facts["compiled_periods"] >= 0.95 * samples
+    assert python[1].facts["compiled_periods"] == 0
+
+
+def test_events_hand_their_periods_to_the_python_loop() -> None:
+    """A blocked axis (stop contacts) and a large step (the amplifiers limit): the kernel undoes
+    those periods and the Python loop records the events, as it would alone."""
+    seconds = 1.2
+    home = np.deg2rad(obr_pin.HOME_DEG)
+    steps = np.tile(home, (round(seconds * 1e3), 1))
+    steps[300:, 0] += np.deg2rad(10.0)  # a step the amplifiers cannot follow with this gain
+    reference = ReferenceTable(steps + _sines(seconds, 3.0, 0.2).theta - home)
+    kp = [40.0, 3.0, 3.0, 3.0, 3.0]
+    compiled, python = _both(1, reference, seconds, kp=kp, faults=[BlockedAxis(axis=4, at=0.2)])
+    _assert_same(compiled, python)
+    kinds = {event.kind for event in compiled[0].events}
+    assert {"stop_contact", "saturation"} <= kinds
+    assert 0 < compiled[1].facts["compiled_periods"] < len(compiled[0].t)
+
+
+def test_substeps_captures_spikes_and_tip_samples() -> None:
+    seconds = 0.8
+    compiled, python = _both(
+        2, _sines(seconds, amplitude_deg=8.0, hz=1.0), seconds, substeps=2, capture=True, tip_every=7,
+        faults=[TorqueSpike(axis=2, at=0.3, duration=0.05, torque=0.05)],
+    )  # fmt: skip
+    _assert_same(compiled, python)
+    assert compiled[0].mocap is not None and python[0].mocap is not None
+    np.testing.assert_array_equal(compiled[0].mocap.positions, python[0].mocap.positions)
+    np.testing.assert_array_equal(compiled[0].mocap.t, python[0].mocap.t)
+    assert compiled[1].facts["compiled_periods"] > 0
+
+
+def test_a_run_split_by_checkpoints_is_the_same_run(tmp_path) -> None:
+    seconds = 1.0
+    plain, saved = _both(0, _sines(seconds), seconds)[0], None
+    plant = Plant(as_built(seed=0))
+    target = tmp_path / "run.npz"
+    recording = plant.run(_pd(plant), _sines(seconds), seconds, save_to=target, checkpoint_every=0.13, progress=False)
+    saved = (recording, plant.last_truth, plant)
+    _assert_same(plain, saved)  # type: ignore[arg-type]
+    assert Recording.load(target).samples == recording.samples
+
+
+def test_a_non_finite_command_raises_as_in_the_python_loop() -> None:
+    messages = []
+    for hide in (False, True):
+        plant = Plant(as_built(seed=0))
+        controller = _pd(plant, kp=1e308)
+        reference = HeldReference(plant.robot.home + 2.0)  # [rad]: Kp e overflows
+        with pytest.raises(InputError, match="the controller's motor torque") as raised:
+            plant.run(Hidden(controller) if hide else controller, reference, 0.1, progress=False)
+        messages.append((str(raised.value), plant.time))
+    assert messages[0] == messages[1]
+
+
+def test_the_python_loop_runs_where_the_fast_path_cannot() -> None:
+    """A feed-forward that needs the model every period, a reference that is not a table, noisy
+    encoders: no compiled periods, the run as before."""
+    plant = Plant(as_built(seed=0))
+    recording = plant.run(_pd(plant, gravity="measured"), _sines(0.2), 0.2, progress=False)
+    assert plant.last_truth is not None and plant.last_truth.facts["compiled_periods"] == 0
+    assert recording.samples == 200
+    noisy = Plant(as_built(seed=0).with_noise(1.0))
+    noisy.run(_pd(noisy), _sines(0.2), 0.2, progress=False)
+    assert noisy.last_truth is not None and noisy.last_truth.facts["compiled_periods"] == 0
+
+
+def test_without_the_shim_the_python_loop_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(native.SWITCH, "0")
+    plant = Plant(as_built(seed=0))
+    plant.run(_pd(plant), _sines(0.2), 0.2, progress=False)
+    assert plant.last_truth is not None and plant.last_truth.facts["compiled_periods"] == 0
