@@ -16,22 +16,45 @@ This module sits below every package (it imports nothing of obr_pin): the contro
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 import numpy.typing as npt
+from numba.extending import overload
 
-__all__ = ["LAW_PD", "CompiledLaw", "law_tick", "pd_command"]
+from obr_pin._fused_kernels import state_terms
+
+__all__ = [
+    "LAW_CT",
+    "LAW_PD",
+    "CompiledLaw",
+    "clip_mask",
+    "computed_torque_command",
+    "friction_law",
+    "law_tick",
+    "pd_command",
+    "rate_step",
+]
 
 FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
 _jit = numba.njit(cache=True, nogil=True)
 
 #: :class:`~obr_pin.control.JointPD` without a model-based feed-forward. parameters rows: kp, kd,
 #: bias, gravity (a constant G, zero), gear ratio, (1 / T, blend, 0, 0, 0); state rows: the previous
 #: sample, the rate, (1 if there is a previous sample, 0, 0, 0, 0).
 LAW_PD = 1
+#: :class:`~obr_pin.control.ComputedTorque` on the believed model's fused dynamics (no identified
+#: gravity, no stretch). parameters rows: kp, kd, gear ratio, friction_error_rate, torque limit,
+#: the rate filter's blend, (T, the friction law's regularisation speed, 1 with friction, 1 for the
+#: dynamics at the measured state (0: at the reference), 0); state rows: the filter's previous
+#: sample, its rate, (1 once started, saturated ticks, 0, 0, 0), the clipped axes (1/0), the
+#: feed-forward; extra: (the friction table (5, 8), the robot's fused dynamics arguments (zero
+#: acceleration, then its bound tuple), the M, h, G and torque buffers).
+LAW_CT = 2
 
 
 class CompiledLaw(NamedTuple):
@@ -41,13 +64,111 @@ class CompiledLaw(NamedTuple):
         kind: which law (:data:`LAW_PD`).
         parameters: (rows, 5) float64, constant during a run (the layout of the kind's docstring).
         state: (rows, 5) float64, the controller's own state, edited in place a tick.
-        finish: called after a segment with the time [s] of its last period.
+        finish: called after a segment with the time [s] of its last period (the controller takes
+            its state back where it keeps it elsewhere too).
+        load: called before a segment (the controller puts its state into ``state``), or None.
+        extra: further arrays of the law (see its kind), or None.
     """
 
     kind: int
     parameters: FloatArray
     state: FloatArray
     finish: Callable[[float], None]
+    load: Callable[[], None] | None = None
+    extra: tuple[Any, ...] | None = None
+
+    @property
+    def arguments(self) -> tuple[Any, ...]:
+        """The law as :func:`law_tick` takes it."""
+        if self.extra is None:
+            return (self.kind, self.parameters, self.state)
+        return (self.kind, self.parameters, self.state, self.extra)
+
+
+@_jit
+def rate_step(
+    theta: FloatArray, previous: FloatArray, rate: FloatArray, blend: FloatArray, period: float, out: FloatArray
+) -> None:
+    """One step of :class:`~obr_pin.control._common.RateFilter`: out = rate + a ((theta - previous)
+    / T - rate) per axis (a = 1: the raw difference); then previous <- theta."""
+    for i in range(theta.shape[0]):
+        difference = (theta[i] - previous[i]) / period
+        a = blend[i]
+        out[i] = difference if a == 1.0 else rate[i] + a * (difference - rate[i])
+        previous[i] = theta[i]
+
+
+@_jit
+def clip_mask(command: FloatArray, limit: FloatArray, clipped: BoolArray) -> bool:
+    """clipped[i] = |command[i]| > limit[i]; returns whether any is (NaN commands are not clipped)."""
+    anything = False
+    for i in range(command.shape[0]):
+        over = abs(command[i]) > limit[i]
+        clipped[i] = over
+        anything = anything or over
+    return anything
+
+
+@_jit
+def friction_law(packed: FloatArray, regularisation: float, speed: FloatArray, out: FloatArray) -> None:
+    """:class:`~obr_pin.sim.friction.DriveFriction`'s smooth law [N m, motor side] at motor speeds
+    [rad/s] on its packed (5, 8) table (columns coulomb+-, stiction+-, viscous+-, Stribeck speed,
+    saturation speed)."""
+    for i in range(speed.shape[0]):
+        w = speed[i]
+        side = 1 if w < 0.0 else 0
+        coulomb = packed[i, side]
+        static = coulomb + (packed[i, 2 + side] - coulomb) * math.exp(-((w / packed[i, 6]) ** 2))
+        saturation = packed[i, 7]
+        out[i] = math.tanh(w / regularisation) * static + packed[i, 4 + side] * saturation * math.tanh(w / saturation)
+
+
+@_jit
+def computed_torque_command(
+    mass: FloatArray,
+    nonlinear: FloatArray,
+    gravity_model: FloatArray,
+    gravity: FloatArray,
+    ddtheta_ref: FloatArray,
+    target: FloatArray,
+    theta: FloatArray,
+    dtheta_ref: FloatArray,
+    rate: FloatArray,
+    kp: FloatArray,
+    kd: FloatArray,
+    gear_ratio: FloatArray,
+    friction_error_rate: FloatArray,
+    packed: FloatArray,
+    regularisation: float,
+    has_friction: bool,
+    limit: FloatArray,
+    feed_forward: FloatArray,
+    command: FloatArray,
+    clipped: BoolArray,
+) -> bool:
+    """Eq. 48 on the links, then through the gear, with the friction law at the demanded speed:
+    feed_forward = M ddtheta_ref + h - G_model + gravity [N m, link side] (h holds G_model: the
+    law's gravity may be the identified one), with e = target - theta [rad], command = r
+    (feed_forward + Kp e + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda e) / r)
+    [N m, motor side] (F only ``has_friction``); ``clipped`` marks |command| above ``limit``
+    (the caller clips), the return whether any is."""
+    n = theta.shape[0]
+    demanded = np.empty(n)
+    for i in range(n):
+        total = 0.0
+        for j in range(n):
+            total += mass[i, j] * ddtheta_ref[j]
+        total += nonlinear[i] - gravity_model[i] + gravity[i]
+        feed_forward[i] = total
+        e = target[i] - theta[i]
+        command[i] = gear_ratio[i] * (total + kp[i] * e + kd[i] * (dtheta_ref[i] - rate[i]))
+        demanded[i] = (dtheta_ref[i] + friction_error_rate[i] * e) / gear_ratio[i]
+    if has_friction:
+        friction = np.empty(n)
+        friction_law(packed, regularisation, demanded, friction)
+        for i in range(n):
+            command[i] += friction[i]
+    return clip_mask(command, limit, clipped)
 
 
 @_jit
@@ -84,17 +205,87 @@ def pd_command(
         out[i] = gear_ratio[i] * tau
 
 
-@_jit
-def law_tick(kind: int, parameters: FloatArray, state: FloatArray, theta: FloatArray, target: FloatArray,
+def law_tick(law: Any, theta: FloatArray, target: FloatArray, rate: FloatArray, acceleration: FloatArray,
              command: FloatArray) -> bool:  # fmt: skip
-    """One tick of the law ``kind`` on the measured angles ``theta`` and the reference angles
-    ``target`` [rad] into ``command`` (5,) [N m, motor side]; False for a kind this build does not
-    know (the rig then runs the controller's ``update``)."""
-    if kind == LAW_PD:
-        pd_command(
-            theta, target, state[0], state[1], state[2, 0] != 0.0, parameters[5, 0], parameters[5, 1], parameters[0],
-            parameters[1], parameters[2], parameters[3], parameters[4], state[1], command,
-        )  # fmt: skip
+    """One tick of a compiled law (``CompiledLaw.arguments``) on the measured angles ``theta``
+    [rad] and the reference row (``target`` [rad], ``rate`` [rad/s], ``acceleration`` [rad/s^2]; a
+    rate or acceleration the reference does not give is NaN, read as zero) into ``command`` (5,)
+    [N m, motor side]. False where the controller's ``update`` must take the tick (an event it
+    records, a state the model's usual path does not close): the caller then undoes the tick. Compiled
+    callers only (the implementation is chosen by the law's type)."""
+    raise NotImplementedError("law_tick runs in compiled code (obr_pin.sim._kernels.segment)")
+
+
+@overload(law_tick)
+def _law_tick(law, theta, target, rate, acceleration, command):  # unannotated: numba matches the implementations
+    if len(law) == 3:
+
+        def pd(law, theta, target, rate, acceleration, command):
+            _, parameters, state = law
+            return _pd_tick(parameters, state, theta, target, command)
+
+        return pd
+
+    def ct(law, theta, target, rate, acceleration, command):
+        _, parameters, state, extra = law
+        return _ct_tick(parameters, state, extra, theta, target, rate, acceleration, command)
+
+    return ct
+
+
+@_jit
+def _pd_tick(parameters: FloatArray, state: FloatArray, theta: FloatArray, target: FloatArray,
+             command: FloatArray) -> bool:  # fmt: skip
+    """:data:`LAW_PD`: :class:`~obr_pin.control.JointPD`'s ``update`` after its checks."""
+    pd_command(
+        theta, target, state[0], state[1], state[2, 0] != 0.0, parameters[5, 0], parameters[5, 1], parameters[0],
+        parameters[1], parameters[2], parameters[3], parameters[4], state[1], command,
+    )  # fmt: skip
+    state[2, 0] = 1.0
+    return True
+
+
+@_jit
+def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: FloatArray, target: FloatArray,
+             rate_ref: FloatArray, acceleration_ref: FloatArray, command: FloatArray) -> bool:  # fmt: skip
+    """:data:`LAW_CT`: :class:`~obr_pin.control.ComputedTorque`'s ``update`` after its checks (the
+    rate filter, the model's fused dynamics, eq. 48 with friction, the clip); False where the fused
+    dynamics leave the usual path or an axis starts being clipped (an event)."""
+    friction, zero, bound, mass, h, gravity, torque = extra
+    kp, kd, gear_ratio, error_rate = parameters[0], parameters[1], parameters[2], parameters[3]
+    limit, blend = parameters[4], parameters[5]
+    period, regularisation = parameters[6, 0], parameters[6, 1]
+    has_friction, measured = parameters[6, 2] != 0.0, parameters[6, 3] != 0.0
+    previous, rate = state[0], state[1]
+    if state[2, 0] != 0.0:
+        rate_step(theta, previous, rate, blend, period, rate)
+    else:
+        rate[:] = 0.0
+        previous[:] = theta
         state[2, 0] = 1.0
-        return True
-    return False
+    dtheta_ref, ddtheta_ref = np.zeros(5), np.zeros(5)
+    for i in range(5):
+        if not math.isnan(rate_ref[i]):
+            dtheta_ref[i] = rate_ref[i]
+        if not math.isnan(acceleration_ref[i]):
+            ddtheta_ref[i] = acceleration_ref[i]
+    neutral, q, seed_head, seed_tail, closure, passive, terms = bound
+    at_theta, at_rate = (theta, rate) if measured else (target, dtheta_ref)
+    if not state_terms(at_theta, at_rate, zero, False, False, neutral, q, seed_head, seed_tail, closure, passive,
+                       terms, mass, h, gravity, torque):  # fmt: skip
+        return False
+    clipped = np.empty(5, dtype=np.bool_)
+    anything = computed_torque_command(
+        mass, h, gravity, gravity, ddtheta_ref, target, theta, dtheta_ref, rate, kp, kd, gear_ratio, error_rate,
+        friction, regularisation, has_friction, limit, state[4], command, clipped,
+    )  # fmt: skip
+    if anything:
+        for i in range(5):
+            if clipped[i] and state[3, i] == 0.0:
+                return False  # a clipping onset: the controller's update records its event
+        state[2, 1] += 1.0
+        for i in range(5):
+            command[i] = min(max(command[i], -limit[i]), limit[i])
+    for i in range(5):
+        state[3, i] = 1.0 if clipped[i] else 0.0
+    return True

@@ -82,6 +82,15 @@ class RobotDynamics:
         )  # fmt: skip
         return bool(done)  # (the completion's frame buffers are untouched: no bookkeeping there)
 
+    def fused_dynamics(self) -> tuple[FloatArray, tuple[Any, ...], FloatArray] | None:
+        """For compiled callers of :meth:`dynamics` at ``check_limits=False`` (a rig's compiled loop:
+        :mod:`obr_pin._law_kernels`): (zero acceleration, the fused kernel's bound arguments, the
+        torque buffer) of ``_fused_kernels.state_terms``, or None without the native shim. They are
+        this robot's own buffers: one caller at a time, as for the robot itself."""
+        if self._fused_bound is None:
+            return None
+        return self._zero, self._fused_bound, self._torque
+
     def _velocity(self, value: npt.ArrayLike, name: str = "dtheta") -> FloatArray:
         return finite_vector(value, len(self.axes), name)
 

@@ -80,13 +80,14 @@ class _Handle:
 
     def __init__(self, library: ctypes.CDLL, handle: int, model: pin.Model) -> None:
         self.library, self.value, self.model = library, handle, model
+        self._live = _live  # held: at interpreter exit the module's globals may be gone first
         _live[0] += 1
 
     def __del__(self) -> None:
         if self.value:
             self.library.obr_shim_free(self.value)
             self.value = 0
-            _live[0] -= 1
+            self._live[0] -= 1
 
 
 class _Memory:

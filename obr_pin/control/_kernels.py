@@ -9,13 +9,11 @@ results equal numpy's to rounding: sums of five products in a different order).
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin._law_kernels import pd_command
+from obr_pin._law_kernels import clip_mask, computed_torque_command, friction_law, pd_command, rate_step
 
 __all__ = [
     "clip_mask",
@@ -31,92 +29,6 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 _jit = numba.njit(cache=True, nogil=True)
-
-
-@_jit
-def rate_step(
-    theta: FloatArray, previous: FloatArray, rate: FloatArray, blend: FloatArray, period: float, out: FloatArray
-) -> None:
-    """One step of :class:`~obr_pin.control._common.RateFilter`: out = rate + a ((theta - previous)
-    / T - rate) per axis (a = 1: the raw difference); then previous <- theta."""
-    for i in range(theta.shape[0]):
-        difference = (theta[i] - previous[i]) / period
-        a = blend[i]
-        out[i] = difference if a == 1.0 else rate[i] + a * (difference - rate[i])
-        previous[i] = theta[i]
-
-
-@_jit
-def clip_mask(command: FloatArray, limit: FloatArray, clipped: BoolArray) -> bool:
-    """clipped[i] = |command[i]| > limit[i]; returns whether any is (NaN commands are not clipped)."""
-    anything = False
-    for i in range(command.shape[0]):
-        over = abs(command[i]) > limit[i]
-        clipped[i] = over
-        anything = anything or over
-    return anything
-
-
-@_jit
-def computed_torque_command(
-    mass: FloatArray,
-    nonlinear: FloatArray,
-    gravity_model: FloatArray,
-    gravity: FloatArray,
-    ddtheta_ref: FloatArray,
-    target: FloatArray,
-    theta: FloatArray,
-    dtheta_ref: FloatArray,
-    rate: FloatArray,
-    kp: FloatArray,
-    kd: FloatArray,
-    gear_ratio: FloatArray,
-    friction_error_rate: FloatArray,
-    packed: FloatArray,
-    regularisation: float,
-    has_friction: bool,
-    limit: FloatArray,
-    feed_forward: FloatArray,
-    command: FloatArray,
-    clipped: BoolArray,
-) -> bool:
-    """Eq. 48 on the links, then through the gear, with the friction law at the demanded speed:
-    feed_forward = M ddtheta_ref + h - G_model + gravity [N m, link side] (h holds G_model: the
-    law's gravity may be the identified one), with e = target - theta [rad], command = r
-    (feed_forward + Kp e + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda e) / r)
-    [N m, motor side] (F only ``has_friction``); ``clipped`` marks |command| above ``limit``
-    (the caller clips), the return whether any is."""
-    n = theta.shape[0]
-    demanded = np.empty(n)
-    for i in range(n):
-        total = 0.0
-        for j in range(n):
-            total += mass[i, j] * ddtheta_ref[j]
-        total += nonlinear[i] - gravity_model[i] + gravity[i]
-        feed_forward[i] = total
-        e = target[i] - theta[i]
-        command[i] = gear_ratio[i] * (total + kp[i] * e + kd[i] * (dtheta_ref[i] - rate[i]))
-        demanded[i] = (dtheta_ref[i] + friction_error_rate[i] * e) / gear_ratio[i]
-    if has_friction:
-        friction = np.empty(n)
-        friction_law(packed, regularisation, demanded, friction)
-        for i in range(n):
-            command[i] += friction[i]
-    return clip_mask(command, limit, clipped)
-
-
-@_jit
-def friction_law(packed: FloatArray, regularisation: float, speed: FloatArray, out: FloatArray) -> None:
-    """:class:`~obr_pin.sim.friction.DriveFriction`'s smooth law [N m, motor side] at motor speeds
-    [rad/s] on its packed (5, 8) table (columns coulomb+-, stiction+-, viscous+-, Stribeck speed,
-    saturation speed)."""
-    for i in range(speed.shape[0]):
-        w = speed[i]
-        side = 1 if w < 0.0 else 0
-        coulomb = packed[i, side]
-        static = coulomb + (packed[i, 2 + side] - coulomb) * math.exp(-((w / packed[i, 6]) ** 2))
-        saturation = packed[i, 7]
-        out[i] = math.tanh(w / regularisation) * static + packed[i, 4 + side] * saturation * math.tanh(w / saturation)
 
 
 @_jit

@@ -51,6 +51,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from obr_pin._law_kernels import LAW_CT, CompiledLaw
 from obr_pin.closed_loop.compiled import ActuatedTerms
 from obr_pin.control._common import (
     RateFilter,
@@ -212,6 +213,47 @@ class ComputedTorque(BeliefController):
         ddtheta_ref = self._zero if ref.ddtheta is None else ref.ddtheta
         at = (theta, rate) if self.dynamics_at == "measured" else (ref.theta, dtheta_ref)
         return self._law(at, ddtheta_ref, self.motor_target(ref.theta), theta, dtheta_ref, rate, with_friction=True)
+
+    def compiled_law(self) -> CompiledLaw | None:
+        """The law for a rig's compiled loop (:mod:`obr_pin._law_kernels`, :data:`LAW_CT`), or None
+        where it has none: an identified gravity, ``stretch``, a believed robot without the native
+        shim. The state goes in before each segment and back after it (``load``, ``finish``)."""
+        fused = getattr(self.belief.robot, "fused_dynamics", None)
+        dynamics = fused() if callable(fused) else None
+        if dynamics is None or self.belief.gravity is not None or self.stretch:
+            return None
+        zero, bound, torque = dynamics
+        friction = self.friction
+        parameters = np.zeros((7, 5))
+        rows = (self.kp, self.kd, self.gear_ratio, self.friction_error_rate, self.torque_limit, self.filter.blend)
+        parameters[:6] = rows
+        parameters[6, :4] = (
+            self.period, 1.0 if friction is None else friction.regularisation_speed, friction is not None,
+            self.dynamics_at == "measured",
+        )  # fmt: skip
+        table = self._no_friction if friction is None else friction.packed
+        extra = (table, zero, bound, self._terms.M, self._terms.h, self._terms.G, torque)
+        state = np.zeros((5, 5))
+        return CompiledLaw(LAW_CT, parameters, state, lambda t: self._take_state(state, t),
+                           lambda: self._give_state(state), extra)  # fmt: skip
+
+    def _give_state(self, state: FloatArray) -> None:
+        """The law's state into the compiled law's rows (see :data:`LAW_CT`)."""
+        rate = self.filter
+        state[0], state[1] = rate._previous, rate.rate
+        state[2, 0], state[2, 1] = float(rate._started), float(self.saturated_ticks)
+        state[3], state[4] = self._clipped, self._feed_forward
+
+    def _take_state(self, state: FloatArray, t: float) -> None:
+        """The compiled law's rows back after a segment whose last tick was at ``t`` [s]."""
+        rate = self.filter
+        rate._previous[:] = state[0]
+        rate.rate = state[1].copy()
+        rate._started = bool(state[2, 0])
+        self.saturated_ticks = int(state[2, 1])
+        self._clipped = state[3] != 0.0
+        self._feed_forward[:] = state[4]
+        self._previous_t = t
 
     def linear_feedback(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """The law linearised at rest at ``theta``: PD on the filtered rate, plus dG/dtheta where

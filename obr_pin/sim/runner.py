@@ -93,6 +93,40 @@ def run_experiment(
     if save_to is not None:
         target = check_writable(save_to, "save_to")
         check_writable(truth_path(target), "save_to (its truth record)")
+    # BLAS threads spinning up for the small matrices of the settling and of the Python loop's
+    # periods cost milliseconds and a second core: one thread for the whole execution
+    with threadpool_limits(1):
+        run = _start(plant, experiment, samples, tip_every, faults)
+        checkpoint = max(1, round(checkpoint_every / plant.control_period))
+        show = progress if progress is not None else experiment.duration >= 30.0
+        bar = None
+        if show:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(
+                total=round(samples * plant.control_period, 3), unit="s", desc=experiment.name,
+                file=stream if stream is not None else sys.stderr, leave=False,
+            )  # fmt: skip
+        try:
+            run.loop(checkpoint, target, bar)
+        except BaseException as error:
+            if target is not None and run.done > 0:
+                run.save(target, partial=f"interrupted by {type(error).__name__}: {error}")
+            raise
+        finally:
+            plant.mechanics.restore()  # faults end with the run
+            if bar is not None:
+                bar.close()
+    recording = run.recording()
+    plant.last_truth = run.truth()
+    if target is not None:
+        recording.save(target)
+        plant.last_truth.save(truth_path(target))
+    return recording
+
+
+def _start(plant: Plant, experiment: Experiment, samples: int, tip_every: int, faults: tuple[Fault, ...]) -> _Run:
+    """The rig brought to the experiment's start, its controller checked and reset: the run."""
     if experiment.start is not None:
         plant.settle(experiment.start, experiment.conversion, held_command=experiment.held_command)
     elif experiment.held_command is not None:
@@ -105,34 +139,7 @@ def run_experiment(
             "build it for the rig"
         )
     controller.reset()
-    show = progress if progress is not None else experiment.duration >= 30.0
-    run = _Run(plant, experiment, controller, samples, tip_every, faults)
-    checkpoint = max(1, round(checkpoint_every / plant.control_period))
-    bar = None
-    if show:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=round(samples * plant.control_period, 3), unit="s", desc=experiment.name,
-            file=stream if stream is not None else sys.stderr, leave=False,
-        )  # fmt: skip
-    try:
-        with threadpool_limits(1):  # BLAS threads spinning up for 12 x 10 matrices cost milliseconds
-            run.loop(checkpoint, target, bar)
-    except BaseException as error:
-        if target is not None and run.done > 0:
-            run.save(target, partial=f"interrupted by {type(error).__name__}: {error}")
-        raise
-    finally:
-        plant.mechanics.restore()  # faults end with the run
-        if bar is not None:
-            bar.close()
-    recording = run.recording()
-    plant.last_truth = run.truth()
-    if target is not None:
-        recording.save(target)
-        plant.last_truth.save(truth_path(target))
-    return recording
+    return _Run(plant, experiment, controller, samples, tip_every, faults)
 
 
 class _Run:

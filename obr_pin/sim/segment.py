@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from obr_pin._law_kernels import LAW_PD, CompiledLaw
+from obr_pin._law_kernels import LAW_CT, LAW_PD, CompiledLaw
 from obr_pin.experiment.protocol import HeldReference, ReferenceTable
 from obr_pin.sim._kernels.segment import run_segment
 from obr_pin.sim.closure import CHECK_PERIODS
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Segments"]
 
-_KNOWN_LAWS = (LAW_PD,)
+_KNOWN_LAWS = (LAW_PD, LAW_CT)
 
 
 class Segments:
@@ -47,8 +47,8 @@ class Segments:
         self._mechanics, self._keeper = plant.mechanics, plant.mechanics.keeper
         b = run.buffers
         self._channels = (
-            b.t, b.counts, b.reference, b.command, b.applied, b.limited, b.theta, b.dtheta, b.motor_angle,
-            b.motor_speed, b.tendon, b.stop, b.tip_t, b.tip,
+            b.t, b.counts, b.reference, b.rate, b.acceleration, b.command, b.applied, b.limited, b.theta, b.dtheta,
+            b.motor_angle, b.motor_speed, b.tendon, b.stop, b.tip_t, b.tip,
         )  # fmt: skip
         self._tip = (*plant.mechanics.tip_arguments(), run.tip_every)  # type: ignore[misc]
         self._first_tick = plant.mechanics.tick
@@ -110,7 +110,9 @@ class Segments:
         )  # fmt: skip
         mech, keep = mechanics.segment_arguments(), keeper.segment_arguments()
         assert mech is not None and keep is not None  # for_run checked the shim, begin_period refreshed
-        compiled = (law.kind, law.parameters, law.state)
+        if law.load is not None:
+            law.load()
+        compiled = law.arguments
         reached = int(
             run_segment(k, stop, mechanics.tick, CHECK_PERIODS, daq, mech, keep, self._tip, self._channels, compiled)
         )

@@ -8,14 +8,18 @@ on the same state, so any difference is a bug, not rounding.
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import pytest
 
 import obr_pin
 from obr_pin.closed_loop import native
-from obr_pin.control import JointPD
+from obr_pin.control import Belief, ComputedTorque, JointPD
 from obr_pin.errors import InputError
-from obr_pin.experiment import HeldReference, Measurement, Recording, Reference, ReferenceTable
+from obr_pin.experiment import Event, HeldReference, Measurement, Recording, Reference, ReferenceTable
 from obr_pin.sim import Plant, TruthRecord, as_built, nominal
 from obr_pin.sim.faults import BlockedAxis, TorqueSpike
 
@@ -28,7 +32,7 @@ _TRUE = ("theta", "dtheta", "motor_angle", "motor_speed", "tendon_torque", "stop
 class Hidden:
     """A controller without a compiled law: the rig runs every period in Python."""
 
-    def __init__(self, controller: JointPD) -> None:
+    def __init__(self, controller: Any) -> None:
         self.controller, self.period = controller, controller.period
 
     def reset(self) -> None:
@@ -36,6 +40,10 @@ class Hidden:
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
         return self.controller.update(t, measurement, reference)
+
+    def drain_events(self) -> list[Event]:
+        drain = getattr(self.controller, "drain_events", None)
+        return [] if drain is None else drain()
 
 
 def _pd(plant: Plant, *, kp: object = 3.0, kd: object = 0.08, gravity: str = "none") -> JointPD:
@@ -56,16 +64,23 @@ def _sines(seconds: float, amplitude_deg: float = 5.0, hz: float = 0.5) -> Refer
     )
 
 
-def _both(seed: int, reference: object, seconds: float, *, substeps: int = 1, kp: object = 3.0, **options: object):
+def _both(
+    seed: int, reference: object, seconds: float, *, substeps: int = 1, kp: object = 3.0,
+    controller: Callable[[Plant], Any] | None = None, **options: object,
+):  # fmt: skip
     runs = []
     for hide in (False, True):
         plant = Plant(as_built(seed=seed), substeps=substeps)
-        controller = _pd(plant, kp=kp)
-        given = Hidden(controller) if hide else controller
+        law = _pd(plant, kp=kp) if controller is None else controller(plant)
+        given = Hidden(law) if hide else law
         recording = plant.run(given, reference, seconds, progress=False, **options)  # type: ignore[arg-type]
         assert plant.last_truth is not None
         runs.append((recording, plant.last_truth, plant))
     return runs
+
+
+def _computed_torque(belief: Belief, **options: Any) -> Callable[[Plant], ComputedTorque]:
+    return lambda plant: ComputedTorque(belief, **options)
 
 
 def _assert_same(first: tuple[Recording, TruthRecord, Plant], second: tuple[Recording, TruthRecord, Plant]) -> None:
@@ -107,6 +122,52 @@ def test_events_hand_their_periods_to_the_python_loop() -> None:
     kinds = {event.kind for event in compiled[0].events}
     assert {"stop_contact", "saturation"} <= kinds
     assert 0 < compiled[1].facts["compiled_periods"] < len(compiled[0].t)
+
+
+@pytest.mark.parametrize(
+    ("seed", "friction", "dynamics_at"), [(0, False, "measured"), (1, True, "measured"), (2, True, "reference")]
+)
+def test_computed_torque_in_segments_is_its_update(seed: int, friction: bool, dynamics_at: str) -> None:
+    """The believed model's fused dynamics every period, the friction law, the rate filter: the
+    same commands as ``ComputedTorque.update``, and the controller left in the same state."""
+    seconds = 1.0
+    belief = Belief.design()
+    if friction:
+        belief = dataclasses.replace(belief, friction=nominal().friction)
+    reference = _sines(seconds)
+    start = reference.theta[0]
+    held = belief.gear_ratio * belief.gravity_torque(start)
+    compiled, python = _both(
+        seed, reference, seconds, controller=_computed_torque(belief, dynamics_at=dynamics_at),
+        conversion=belief.conversion, start=start, held_command=held,
+    )  # fmt: skip
+    _assert_same(compiled, python)
+    assert compiled[1].facts["compiled_periods"] >= 0.95 * len(compiled[0].t)
+
+
+def test_computed_torque_clipping_onsets_are_its_events() -> None:
+    """A step the continuous torque limit clips: the onsets' periods go to ``update``, which
+    records the controller's saturation events; the clipped ticks are counted the same."""
+    seconds = 1.0
+    belief = Belief.design()
+    home = np.deg2rad(obr_pin.HOME_DEG)
+    steps = np.tile(home, (round(seconds * 1e3), 1))
+    steps[200:, 3] += np.deg2rad(8.0)  # Kp e = 2.8 N m, over the continuous 1.6 N m at the link
+    reference = ReferenceTable(steps)
+    held = belief.gear_ratio * belief.gravity_torque(home)
+    made: list[ComputedTorque] = []
+
+    def build(plant: Plant) -> ComputedTorque:
+        made.append(ComputedTorque(belief))
+        return made[-1]
+
+    compiled, python = _both(
+        0, reference, seconds, controller=build, conversion=belief.conversion, start=home, held_command=held
+    )
+    _assert_same(compiled, python)
+    sources = {(event.kind, event.source) for event in compiled[0].events}
+    assert ("saturation", "controller") in sources
+    assert made[0].saturated_ticks == made[1].saturated_ticks > 0
 
 
 def test_substeps_captures_spikes_and_tip_samples() -> None:

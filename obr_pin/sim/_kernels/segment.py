@@ -140,9 +140,11 @@ def run_segment(
             drift), then the check's: the loop closure's shim handle, placements, layout (six arrays),
             residual buffer, and the state tolerance.
         tip: the shim's placements, the tip frame's parent joint and placement, the tip interval.
-        channels: the run's t, counts, reference, command, applied, limited, theta, dtheta, motor
-            angle and speed, tendon, stop, tip_t and tip.
-        law: the kind, parameters and state of a :class:`~obr_pin._law_kernels.CompiledLaw`.
+        channels: the run's t, counts, reference (angles, rates, accelerations: NaN where the table
+            has none), command, applied, limited, theta, dtheta, motor angle and speed, tendon,
+            stop, tip_t and tip.
+        law: ``CompiledLaw.arguments`` (:func:`obr_pin._law_kernels.law_tick`; a tick it declines
+            goes to the Python loop).
     """
     (encoder_zero, counts_per_rad, theta_at_zero, resolution, constant, continuous, peak, budget, thermal, derated,
      pending, previous_limited, period) = daq  # fmt: skip
@@ -151,9 +153,9 @@ def run_segment(
     (_, _, _, _, _, _, _, _, _, _, _, _, _, figures, closure, closure_placements, kinds, joints1, joints2, place1,
      place2, rows, residual, tolerance) = keep  # fmt: skip
     placements, parent, frame, tip_every = tip
-    (t, counts_out, reference, command_out, applied_out, limited_out, theta_out, dtheta_out, motor_out, speed_out,
-     tendon_out, stop_out, tip_t, tip_out) = channels  # fmt: skip
-    kind, parameters, law_state = law
+    (t, counts_out, reference, reference_rate, reference_acceleration, command_out, applied_out, limited_out,
+     theta_out, dtheta_out, motor_out, speed_out, tendon_out, stop_out, tip_t, tip_out) = channels  # fmt: skip
+    law_state = law[2]
     state = (q, v, link, motor_angle, motor_speed, tendon, stop_torque, contact, energy, torque, start, thermal,
              derated, pending, previous_limited, law_state, figures)  # fmt: skip
     backup = (q.copy(), v.copy(), link.copy(), motor_angle.copy(), motor_speed.copy(), tendon.copy(),
@@ -164,8 +166,7 @@ def run_segment(
     for k in range(first, stop):
         _save(state, backup)
         sense(motor_angle, encoder_zero, counts_per_rad, theta_at_zero, resolution, counts, theta, counts_out[k])
-        law_tick(kind, parameters, law_state, theta, reference[k], command)
-        ok = True
+        ok = law_tick(law, theta, reference[k], reference_rate[k], reference_acceleration[k], command)
         for i in range(5):
             if not np.isfinite(command[i]):
                 ok = False
