@@ -50,7 +50,10 @@ class Controller(Protocol):
     everything a previous run left (rigs call it before every run, so one controller serves many);
     ``update(t, measurement, reference)`` is called once a period, ``t`` [s] from the run's start.
     A controller may also have ``drain_events() -> Sequence[Event]`` (its safety events since the
-    last call); rigs collect them into the recording.
+    last call); rigs collect them into the recording. And it may offer its law compiled,
+    ``compiled_law() -> obr_pin._law_kernels.CompiledLaw | None``, for a rig that runs periods in
+    compiled code (the simulated rig: :mod:`obr_pin.sim.segment`); the rig then calls ``update`` only
+    for the ticks the compiled law declines (those with events), with the same results.
     """
 
     period: float

@@ -6,6 +6,10 @@ mechanics one period under the amplifiers' output of the previous command, and c
 every 1 / rate. Rig events (stop contacts, the amplifiers' limiting and derating, a crash) and the
 controller's own (``drain_events``) go into the recording. Checkpoints, an interrupt or an error
 save what was simulated, so a long run loses at most one checkpoint interval.
+
+Where the run allows it (the native shim, a controller with a compiled law, a reference table,
+noise-free encoders) the periods between those only Python does run in compiled stretches
+(:mod:`obr_pin.sim.segment`), with the same numbers; ``truth.facts["compiled_periods"]`` counts them.
 """
 
 from __future__ import annotations
