@@ -216,7 +216,7 @@ def law_tick(law: Any, theta: FloatArray, target: FloatArray, rate: FloatArray, 
     raise NotImplementedError("law_tick runs in compiled code (obr_pin.sim._kernels.segment)")
 
 
-@overload(law_tick)
+@overload(law_tick, inline="always")
 def _law_tick(law, theta, target, rate, acceleration, command):  # unannotated: numba matches the implementations
     if len(law) == 3:
 
@@ -233,7 +233,7 @@ def _law_tick(law, theta, target, rate, acceleration, command):  # unannotated: 
     return ct
 
 
-@_jit
+@numba.njit(cache=True, nogil=True, inline="always")
 def _pd_tick(parameters: FloatArray, state: FloatArray, theta: FloatArray, target: FloatArray,
              command: FloatArray) -> bool:  # fmt: skip
     """:data:`LAW_PD`: :class:`~obr_pin.control.JointPD`'s ``update`` after its checks."""
@@ -245,7 +245,7 @@ def _pd_tick(parameters: FloatArray, state: FloatArray, theta: FloatArray, targe
     return True
 
 
-@_jit
+@numba.njit(cache=True, nogil=True, inline="always")
 def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: FloatArray, target: FloatArray,
              rate_ref: FloatArray, acceleration_ref: FloatArray, command: FloatArray) -> bool:  # fmt: skip
     """:data:`LAW_CT`: :class:`~obr_pin.control.ComputedTorque`'s ``update`` after its checks (the

@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 import numpy.typing as npt
-from threadpoolctl import threadpool_limits
 
+from obr_pin._threads import single_thread
 from obr_pin.errors import InputError
 from obr_pin.experiment.protocol import Event, Experiment, HeldReference, ReferenceTable, events_of, reference_at
 from obr_pin.experiment.recording import Recording, stack_events
@@ -99,7 +99,7 @@ def run_experiment(
         check_writable(truth_path(target), "save_to (its truth record)")
     # BLAS threads spinning up for the small matrices of the settling and of the Python loop's
     # periods cost milliseconds and a second core: one thread for the whole execution
-    with threadpool_limits(1):
+    with single_thread():
         run = _start(plant, experiment, samples, tip_every, faults)
         checkpoint = max(1, round(checkpoint_every / plant.control_period))
         show = progress if progress is not None else experiment.duration >= 30.0

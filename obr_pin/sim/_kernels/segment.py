@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 
 from obr_pin._law_kernels import law_tick
@@ -50,7 +51,7 @@ def needle_tip(
         out[i] = total + placements[parent, 9 + i]
 
 
-@_jit
+@numba.njit(cache=True, nogil=True, inline="always")
 def _substep(mech: Any, keep: Any) -> bool:
     """One step of :meth:`Mechanics._substep` on the shim; False where the Python loop must take the
     period (a contact began or ended, a residual too large or not finite)."""
@@ -92,7 +93,7 @@ def _substep(mech: Any, keep: Any) -> bool:
     return True
 
 
-@_jit
+@numba.njit(cache=True, nogil=True, inline="always")
 def _save(state: Any, backup: Any) -> None:
     """Copy each array of ``state`` into its twin in ``backup`` (the 17 arrays a period changes)."""
     backup[0][...] = state[0]
