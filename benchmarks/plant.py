@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from threadpoolctl import threadpool_limits
 
 import obr_pin
 import obr_pin.sim.segment as segment
@@ -182,7 +183,10 @@ def main() -> None:
     args = parser.parse_args()
     seconds = 0.2 if args.quick else args.seconds
     repeat = 1 if args.quick else max(1, args.repeat)
-    best = {kind: measure(kind, seconds, repeat, args.substeps) for kind in CONTROLLERS}
+    # one BLAS thread throughout: building a controller (its stability check) otherwise leaves BLAS
+    # threads spinning on the second core into the timed run
+    with threadpool_limits(1):
+        best = {kind: measure(kind, seconds, repeat, args.substeps) for kind in CONTROLLERS}
     protocol = 5 * 100 * 60.0  # thesis ch. V: 100 frequencies x 60 s, per axis
     minutes = protocol * best["PD"] * 1e-3 / 60
     print(f"the thesis identification protocol (5 axes x 100 x 60 s) under the PD: {minutes:.0f} min at this speed")

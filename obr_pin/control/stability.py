@@ -25,8 +25,8 @@ from typing import Protocol
 import control
 import numpy as np
 import numpy.typing as npt
-from threadpoolctl import threadpool_limits
 
+from obr_pin._threads import single_thread
 from obr_pin.control.belief import Belief
 from obr_pin.errors import InputError, ObrPinError, UnstableGainsError
 from obr_pin.sim.actuators import MOTOR_ROTOR_INERTIA
@@ -205,7 +205,7 @@ def _closed(plant: StateSpace, feedback: StateSpace) -> FloatArray:
 def closed_loop_spectral_radius(controller: Linearisable, *, theta: npt.ArrayLike | None = None) -> float:
     """Largest |z| of the discrete closed loop of ``controller`` on its belief at ``theta``."""
     pose = controller.belief.robot.home if theta is None else finite_vector(theta, 5, "theta")
-    with threadpool_limits(1):  # BLAS threads spinning up for the model's small factorisations cost ms a call
+    with single_thread():  # BLAS threads spinning up for the model's small factorisations cost ms a call
         linear = belief_linearisation(controller.belief, theta=pose)
         feedback = controller.linear_feedback(pose)
     plant = _plant(linear, controller.belief.gear_ratio, controller.period)
@@ -229,7 +229,7 @@ def stability_margins(
     [rad] (default home); see the module docstring. ``frequencies``: log-spaced points."""
     period = controller.period
     pose = controller.belief.robot.home if theta is None else finite_vector(theta, 5, "theta")
-    with threadpool_limits(1):  # BLAS threads spinning up for the model's small factorisations cost ms a call
+    with single_thread():  # BLAS threads spinning up for the model's small factorisations cost ms a call
         linear = belief_linearisation(controller.belief, theta=pose)
         feedback = controller.linear_feedback(pose)
     plant = _plant(linear, controller.belief.gear_ratio, period)
