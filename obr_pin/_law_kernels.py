@@ -10,8 +10,9 @@ compiled loop compute the same numbers, bit for bit (``tests/sim/test_segment.py
 the rig calls ``finish(t)`` with the time of the segment's last period, so the controller's Python
 side (the time of its last sample) follows.
 
-This module sits below every package (it imports nothing of obr_pin): the controllers
-(:mod:`obr_pin.control`) and the rig (:mod:`obr_pin.sim`) both build on it, and neither on the other.
+This module sits below every package (of obr_pin it imports only the robot's fused dynamics
+kernels, :mod:`obr_pin._fused_kernels`): the controllers (:mod:`obr_pin.control`) and the rig
+(:mod:`obr_pin.sim`) both build on it, and neither on the other.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ class CompiledLaw(NamedTuple):
     """A controller's law as :func:`law_tick` runs it.
 
     Attributes:
-        kind: which law (:data:`LAW_PD`).
+        kind: which law (:data:`LAW_PD`, :data:`LAW_CT`).
         parameters: (rows, 5) float64, constant during a run (the layout of the kind's docstring).
         state: (rows, 5) float64, the controller's own state, edited in place a tick.
         finish: called after a segment with the time [s] of its last period (the controller takes

@@ -3,7 +3,8 @@
 Pinocchio closures and 10 x 10 LAPACK calls cost 10-20 x more when BLAS spins up threads on a busy
 machine (measured: 16 ms against 0.65 ms per inverse dynamics on 2 shared cores). A
 ``threadpoolctl.threadpool_limits`` costs ~3 ms to enter on such a machine (it rescans the loaded
-libraries); one controller, made once, limits in microseconds.
+libraries); one controller, made once, limits in microseconds. It knows the libraries loaded when
+it was made (at the first use in a process): one loaded later keeps its own thread count.
 """
 
 from __future__ import annotations

@@ -173,11 +173,12 @@ class CompiledClosure:
     @property
     def residual_arguments(self) -> tuple[object, ...]:
         """For compiled callers of the residual (native shim only): (handle, placements, the layout's
-        six arrays, the residual buffer): ``native.forward_kinematics(handle, q)`` then
-        ``_kernels.residual(placements, *layout, residual)`` is :meth:`residual_at` without its checks."""
+        six arrays, the residual buffer, the q its G belongs to): ``native.forward_kinematics(handle, q)``,
+        ``closed_at[:] = nan`` and ``_kernels.residual(placements, *layout, residual)`` are
+        :meth:`residual_at` without its checks."""
         if not self._handle:
             raise ModelError("residual_arguments needs the native shim (this closure runs through the binding)")
-        return (self._handle, self.views.placements, *self._layout, self.residual)
+        return (self._handle, self.views.placements, *self._layout, self.residual, self._closed_at)
 
     def forward(self, q: FloatArray) -> None:
         """``pin.forwardKinematics`` at the checked ``q`` (nq,) into :attr:`views` (G not formed)."""

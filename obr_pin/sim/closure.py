@@ -126,7 +126,9 @@ class LoopKeeper:
         return float(self.figures[1])
 
     def refresh(self, q: FloatArray, tick: int) -> None:
-        """Recompute both pseudo-inverses at the closed ``q`` (the dynamics data must hold ``q``)."""
+        """Recompute both pseudo-inverses at the closed ``q``: the position one at ``q``, the velocity
+        one from the constraint Jacobian of the last dynamics call (at ``q`` from ``begin_period``;
+        within a step of it after a check's or a projection's correction)."""
         self._closure.polish(np.array(q), max_steps=0)  # the residual Jacobian at q (SingularityError)
         jacobian = self._closure.constraint_jacobian
         self._position_pinv = full_column_rank_pinv(jacobian[:, self._passive], self.loop.singular_tolerance)

@@ -15,6 +15,7 @@ noise-free encoders) the periods between those only Python does run in compiled 
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import sys
 import uuid
@@ -85,8 +86,9 @@ def run_experiment(
             f"{MAX_SAMPLES} ({MAX_SAMPLES * plant.control_period:.0f} s of robot time): split it",
             argument="duration",
         )
-    if isinstance(tip_every, bool) or not isinstance(tip_every, int) or not 1 <= tip_every <= MAX_SAMPLES:
+    if isinstance(tip_every, bool) or not isinstance(tip_every, numbers.Integral) or not 1 <= tip_every <= MAX_SAMPLES:
         raise InputError(f"tip_every must be an integer in [1, {MAX_SAMPLES}], not {tip_every!r}")
+    tip_every = int(tip_every)
     if isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int | float):
         raise InputError(f"checkpoint_every must be a number of seconds, not {checkpoint_every!r}")
     if not (math.isfinite(checkpoint_every) and checkpoint_every > 0):
@@ -172,6 +174,7 @@ class _Run:
         self.limit_edges = 0
         self.crash: str | None = None
         self.segments: Segments | None = None  # the compiled stretches, where the run takes them
+        self._derated = plant.amplifiers.derated.copy()  # the amplifiers' derating at the last event
         conversion = experiment.conversion
         self._zero = np.ascontiguousarray(conversion.theta_at_zero)
         self._resolution = np.ascontiguousarray(conversion.link_resolution)
@@ -190,7 +193,8 @@ class _Run:
         k = 0
         while k < samples:
             if segments is not None:
-                reached, python = segments.advance(k, samples if target is None else (k // checkpoint + 1) * checkpoint)
+                limit = samples if target is None else min(samples, (k // checkpoint + 1) * checkpoint)
+                reached, python = segments.advance(k, limit)
                 if reached > k:
                     k = self.done = reached
                     shown = self._after(k, checkpoint, target, bar, tick_of_bar, shown)
@@ -342,7 +346,9 @@ class _Run:
                 if self.limit_edges <= _MAX_LIMIT_EVENTS:
                     self.events.append(Event(t, "saturation", "the amplifier limited the command", i + 1))
         if derating:
-            for i, derated in enumerate(self.plant.amplifiers.derated):
+            derated_now = self.plant.amplifiers.derated
+            for i in np.flatnonzero(derated_now != self._derated).tolist():
+                derated = bool(derated_now[i])
                 self.events.append(
                     Event(
                         t,
@@ -351,6 +357,7 @@ class _Run:
                         i + 1,
                     )
                 )
+            self._derated = derated_now.copy()
         contacts = self.plant.mechanics.contacts
         if contacts:
             for contact in contacts:

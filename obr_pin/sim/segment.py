@@ -5,18 +5,20 @@ the mechanics' compiled arithmetic and Pinocchio's dynamics; :class:`Segments` r
 between the ones only Python does in :func:`obr_pin.sim._kernels.segment.run_segment` instead, with
 the controller's law compiled (:mod:`obr_pin._law_kernels`) and Pinocchio called through the native
 shim (:mod:`obr_pin.closed_loop.native`). The numbers are those of the Python loop, bit for bit: both
-run the same kernels on the same state, and a period with an event (a stop contact, an amplifier's
-limiting onset or derating, a crash, a residual the pull-back cannot absorb, a non-finite command)
-is undone by the kernel and run by the Python loop (``tests/sim/test_segment.py``).
+run the same kernels on the same state, and a period with an event is undone by the kernel and run
+by the Python loop (``tests/sim/test_segment.py``): a stop contact begun or ended, an amplifier's
+limiting onset or derating change, a controller's clipping onset, a crash or a passive joint at its
+stop, a residual the pull-back cannot absorb, a drifted state the loop check must close, a
+non-finite command, a state the believed model's fused dynamics leave to Python.
 
 A run takes the fast path when the native shim is available (``Mechanics.native``), the controller
-offers a compiled law (``compiled_law()`` returning a :class:`~obr_pin._law_kernels.CompiledLaw`),
-the reference is a table (:class:`~obr_pin.experiment.protocol.ReferenceTable`,
-:class:`~obr_pin.experiment.protocol.HeldReference`) and the encoders are noise-free; otherwise, and
-for the periods of fault onsets, active encoder faults and torque spikes, motion capture, the loop
-check (every :data:`~obr_pin.sim.closure.CHECK_PERIODS`) and the pseudo-inverses' refresh (every
-:data:`~obr_pin.sim.closure.REFRESH_PERIODS`), the Python loop runs. ``OBR_PIN_NATIVE=0`` turns the
-shim, and with it this path, off.
+offers a compiled law that is its own ``update``'s (:func:`compiled_law_of`), the reference is a
+table (:class:`~obr_pin.experiment.protocol.ReferenceTable`,
+:class:`~obr_pin.experiment.protocol.HeldReference`) and the encoders are noise-free. The loop
+check (every :data:`~obr_pin.sim.closure.CHECK_PERIODS`) runs in the kernel; the pseudo-inverses'
+refresh (every :data:`~obr_pin.sim.closure.REFRESH_PERIODS`) between two segments. Fault onsets,
+motion-capture samples and the periods of active encoder faults and torque spikes run in the
+Python loop. ``OBR_PIN_NATIVE=0`` turns the shim, and with it this path, off.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from obr_pin._law_kernels import LAW_CT, LAW_PD, CompiledLaw
+from obr_pin.errors import InputError, ObrPinError
 from obr_pin.experiment.protocol import HeldReference, ReferenceTable
 from obr_pin.sim._kernels.segment import run_segment
 from obr_pin.sim.closure import CHECK_PERIODS
@@ -33,9 +36,42 @@ from obr_pin.sim.closure import CHECK_PERIODS
 if TYPE_CHECKING:
     from obr_pin.sim.runner import _Run
 
-__all__ = ["Segments"]
+__all__ = ["Segments", "compiled_law_of"]
 
 _KNOWN_LAWS = (LAW_PD, LAW_CT)
+# (parameters, state) shapes of each law kind (obr_pin._law_kernels), checked before compiled code
+_SHAPES = {LAW_PD: ((6, 5), (3, 5)), LAW_CT: ((7, 5), (5, 5))}
+_CT_EXTRA = 7
+
+
+def compiled_law_of(controller: object) -> CompiledLaw | None:
+    """The controller's compiled law, where its own ``update`` is the law's: ``compiled_law`` and
+    ``update`` defined by the same class (a subclass that overrides ``update``, an instance whose
+    ``update`` was replaced, a proxy forwarding attributes keep their ``update``: None).
+
+    Raises:
+        InputError: the law offered is malformed (a kind this build does not know, arrays of the
+            wrong shape, type or layout): compiled code would read past them.
+    """
+    kind = type(controller)
+    owner = next((c for c in kind.__mro__ if "compiled_law" in vars(c)), None)
+    if owner is None or "update" in vars(controller) or getattr(kind, "update", None) is not vars(owner).get("update"):
+        return None
+    law = owner.compiled_law(controller)  # type: ignore[attr-defined]
+    if law is None:
+        return None
+    name = kind.__name__
+    if not isinstance(law, CompiledLaw) or law.kind not in _KNOWN_LAWS:
+        raise InputError(f"{name}.compiled_law() must return a CompiledLaw of a known kind {_KNOWN_LAWS}, not {law!r}")
+    for array, shape, what in zip((law.parameters, law.state), _SHAPES[law.kind], ("parameters", "state"), strict=True):
+        if not (
+            isinstance(array, np.ndarray) and array.dtype == np.float64 and array.shape == shape
+            and array.flags.c_contiguous and array.flags.writeable
+        ):  # fmt: skip
+            raise InputError(f"{name}.compiled_law(): {what} must be a writeable C-contiguous float64 array {shape}")
+    if law.kind == LAW_CT and not (isinstance(law.extra, tuple) and len(law.extra) == _CT_EXTRA):
+        raise InputError(f"{name}.compiled_law(): a computed-torque law needs its {_CT_EXTRA} extra arrays")
+    return law
 
 
 class Segments:
@@ -51,7 +87,7 @@ class Segments:
             b.motor_angle, b.motor_speed, b.tendon, b.stop, b.tip_t, b.tip,
         )  # fmt: skip
         self._tip = (*plant.mechanics.tip_arguments(), run.tip_every)  # type: ignore[misc]
-        self._first_tick = plant.mechanics.tick
+        self._reached = np.zeros(1, dtype=np.int64)  # the kernel's progress, kept through an interrupt
         self._periods = 0  # run in segments (a diagnostic)
 
     @classmethod
@@ -62,11 +98,8 @@ class Segments:
             return None
         if not isinstance(run.experiment.reference, ReferenceTable | HeldReference):
             return None
-        offer = getattr(run.controller, "compiled_law", None)
-        law = offer() if callable(offer) else None
-        if not isinstance(law, CompiledLaw) or law.kind not in _KNOWN_LAWS:
-            return None
-        return cls(run, law)
+        law = compiled_law_of(run.controller)
+        return None if law is None else cls(run, law)
 
     @property
     def periods(self) -> int:
@@ -74,14 +107,14 @@ class Segments:
         return self._periods
 
     def advance(self, k: int, limit: int) -> tuple[int, bool]:
-        """Run periods from ``k`` (at most to ``limit``, exclusive) compiled, the keeper's refresh
-        before them where due (as ``Mechanics.advance`` does it). Returns the first period not run
-        and whether the Python loop must run it (an event, a fault, a capture; always where no period
-        ran)."""
+        """Run periods from ``k`` (at most to ``limit``, exclusive, and the run's end) compiled, the
+        keeper's refresh before them where due (as ``Mechanics.advance`` does it). Returns the first
+        period not run and whether the Python loop must run it (an event, a fault, a capture, a
+        refresh that raised; always where no period ran)."""
         run, mechanics = self._run, self._mechanics
         if run._encoder_faulty or run._spikes or mechanics.crash is not None:
             return k, True
-        stop, python = limit, False
+        stop, python = min(limit, run.samples), False
         if run._due and run._due[0][0] < stop:
             stop, python = run._due[0][0], True
         if run.capture_every:
@@ -90,7 +123,10 @@ class Segments:
                 stop, python = capture, True
         if stop <= k:
             return k, True
-        mechanics.begin_period()  # the refresh, if due, at the state
+        try:
+            mechanics.begin_period()  # the refresh, if due, at the state
+        except ObrPinError:
+            return k, True  # the Python loop's period raises it where it always has (after the command)
         tick = mechanics.tick  # at the start of period k
         due = self._keeper.refresh_due()
         assert due is not None and due > tick  # begin_period refreshed
@@ -99,8 +135,12 @@ class Segments:
         return reached, python or reached < stop  # below stop: the kernel left that period to Python
 
     def _run_segment(self, k: int, stop: int) -> int:
-        """Periods ``k .. stop - 1`` in the kernel; returns the first period not run."""
+        """Periods ``k .. stop - 1`` in the kernel; returns the first period not run. The run's
+        books (its periods done, the plant's clock, the pending command, the controller's side of the
+        law) follow what the kernel completed even when an interrupt arrives as it returns."""
         run, plant, mechanics, keeper = self._run, self._run.plant, self._mechanics, self._keeper
+        if not 0 <= k < stop <= run.samples <= len(run.buffers.t):
+            raise AssertionError(f"segment {k}..{stop} outside the run's {run.samples} periods")  # a driver bug
         encoders, amplifiers, law = plant.encoders, plant.amplifiers, self._law
         pending = np.array(plant._pending, dtype=float)  # the command the amplifiers see next (a copy)
         daq = (
@@ -112,16 +152,20 @@ class Segments:
         assert mech is not None and keep is not None  # for_run checked the shim, begin_period refreshed
         if law.load is not None:
             law.load()
-        compiled = law.arguments
-        reached = int(
-            run_segment(k, stop, mechanics.tick, CHECK_PERIODS, daq, mech, keep, self._tip, self._channels, compiled)
-        )
-        periods = reached - k
-        if periods:
-            plant._pending = pending
-            mechanics.tick += periods
-            plant._ticks += periods
-            plant.time = plant._ticks * plant.control_period
-            law.finish(float(run.buffers.t[reached - 1]))
-            self._periods += periods
+        compiled, progress = law.arguments, self._reached
+        progress[0] = k
+        try:
+            run_segment(k, stop, mechanics.tick, CHECK_PERIODS, daq, mech, keep, self._tip, self._channels, compiled,
+                        progress)  # fmt: skip
+        finally:
+            reached = int(progress[0])
+            periods = reached - k
+            if periods:
+                plant._pending = pending
+                mechanics.tick += periods
+                plant._ticks += periods
+                plant.time = plant._ticks * plant.control_period
+                law.finish(float(run.buffers.t[reached - 1]))
+                self._periods += periods
+                run.done = reached
         return reached

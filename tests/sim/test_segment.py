@@ -103,7 +103,7 @@ def test_segments_run_the_python_loops_periods(seed: int) -> None:
     compiled, python = _both(seed, _sines(seconds), seconds)
     _assert_same(compiled, python)
     samples = len(compiled[0].t)
-    # every period but those of the pseudo-inverses' refresh (1 in REFRESH_PERIODS) runs compiled
+    # every period but those with events (none expected here; a rare loop-check correction) compiled
     assert compiled[1].facts["compiled_periods"] >= 0.95 * samples
     assert python[1].facts["compiled_periods"] == 0
 
@@ -223,3 +223,96 @@ def test_without_the_shim_the_python_loop_runs(monkeypatch: pytest.MonkeyPatch) 
     plant = Plant(as_built(seed=0))
     plant.run(_pd(plant), _sines(0.2), 0.2, progress=False)
     assert plant.last_truth is not None and plant.last_truth.facts["compiled_periods"] == 0
+
+
+def test_a_run_off_the_refresh_grid_with_checkpoints_stays_in_its_buffers(tmp_path) -> None:
+    """A plant stepped once before, a run whose end is no checkpoint nor refresh boundary: the last
+    segment ends at the run's end (it ran past it and wrote outside the buffers once)."""
+    seconds, runs = 0.45, []
+    for hide in (False, True):
+        plant = Plant(as_built(seed=0))
+        plant.step(np.zeros(5))
+        controller = _pd(plant)
+        recording = plant.run(
+            Hidden(controller) if hide else controller, _sines(seconds), seconds, save_to=tmp_path / f"run{hide}.npz",
+            checkpoint_every=0.1, progress=False,
+        )  # fmt: skip
+        runs.append((recording, plant.last_truth, plant))
+        assert recording.samples == 450 and plant.time == pytest.approx(0.451, abs=1e-12)
+    _assert_same(*runs)  # type: ignore[arg-type]
+
+
+class HalvedPD(JointPD):
+    """A subclass with its own ``update``: its law is no longer JointPD's."""
+
+    def update(self, t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
+        return 0.5 * super().update(t, measurement, reference)
+
+
+def test_a_controller_whose_update_is_not_its_compiled_law_runs_its_update() -> None:
+    model = obr_pin.load(**nominal().load_arguments)
+    plant = Plant(as_built(seed=0))
+    halved = HalvedPD(model, plant.design_conversion().gear_ratio, gravity="none")
+    recording = plant.run(halved, _sines(0.2), 0.2, progress=False)
+    assert plant.last_truth is not None and plant.last_truth.facts["compiled_periods"] == 0
+    replaced = Plant(as_built(seed=0))
+    controller = _pd(replaced)
+    calls = []
+    original = controller.update
+
+    def counted(t: float, measurement: Measurement, reference: Reference) -> np.ndarray:
+        calls.append(t)
+        return original(t, measurement, reference)
+
+    controller.update = counted  # type: ignore[method-assign]
+    replaced.run(controller, _sines(0.2), 0.2, progress=False)
+    assert len(calls) == 200 and recording.samples == 200
+
+
+def test_a_malformed_compiled_law_is_a_typed_error() -> None:
+    plant = Plant(as_built(seed=0))
+    controller = _pd(plant)
+    law = controller.compiled_law()
+    assert law is not None
+
+    class Narrow(JointPD):
+        def compiled_law(self):  # type: ignore[no-untyped-def]
+            return law._replace(state=np.zeros((1, 5)))  # the kernel would write past it
+
+        update = JointPD.update  # its own law: the rig would take the compiled one
+
+    narrow = Narrow(obr_pin.load(**nominal().load_arguments), plant.design_conversion().gear_ratio, gravity="none")
+    with pytest.raises(InputError, match="state must be a writeable C-contiguous float64 array"):
+        plant.run(narrow, _sines(0.1), 0.1, progress=False)
+
+
+def test_an_interrupt_as_a_segment_returns_keeps_the_books(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C is delivered between bytecodes, so right after the compiled call returns: the run's
+    periods, the clock and the saved partial record follow what the kernel completed."""
+    import obr_pin.sim.segment as segment
+
+    kernel, calls = segment.run_segment, [0]
+
+    def interrupted(*arguments: Any) -> int:
+        result = kernel(*arguments)
+        calls[0] += 1
+        if calls[0] == 3:
+            raise KeyboardInterrupt
+        return result
+
+    monkeypatch.setattr(segment, "run_segment", interrupted)
+    plant = Plant(as_built(seed=0))
+    target = tmp_path / "run.npz"
+    with pytest.raises(KeyboardInterrupt):
+        plant.run(_pd(plant), _sines(1.0), 1.0, save_to=target, progress=False)
+    theta_after = plant.theta
+    partial = Recording.load(target)
+    assert 0 < partial.samples < 1000
+    assert plant.time == pytest.approx(partial.samples * plant.control_period, abs=1e-12)
+    monkeypatch.setattr(segment, "run_segment", kernel)
+    full = Plant(as_built(seed=0))
+    recording = full.run(_pd(full), _sines(1.0), 1.0, progress=False)
+    np.testing.assert_array_equal(partial.counts, recording.counts[: partial.samples])
+    np.testing.assert_array_equal(partial.command, recording.command[: partial.samples])
+    assert full.last_truth is not None  # the mechanics stopped where the books say (the next row's state)
+    np.testing.assert_array_equal(theta_after, full.last_truth.theta[partial.samples])

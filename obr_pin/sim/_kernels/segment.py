@@ -5,13 +5,15 @@
 :mod:`obr_pin.sim.runner` runs each (the same kernels in the same order: the encoders and the
 software's conversion, the law, the truth's row and the needle tip, the amplifiers, the substeps of
 :meth:`obr_pin.sim.mechanics.Mechanics.advance` with the loop keeper's pull-back and projection),
-and returns at the first period that needs the Python loop: a stop contact, an amplifier's
-limiting onset or derating change, a non-finite command, a residual the pull-back cannot absorb, a
-passive joint at its stop. That period is undone (every state it changed is restored from a copy
-taken at its start) and run again by the Python loop, which then records its events, raises its
-errors or ends the run, identically. The caller (:mod:`obr_pin.sim.segment`) keeps out of a segment
-the periods only Python does: fault onsets, motion capture, the loop check, the pseudo-inverses'
-refresh, encoder noise and active faults.
+and the loop check's measurement every ``check_every`` ticks, and returns at the first period that
+needs the Python loop: a stop contact, an amplifier's limiting onset or derating change, a tick the
+law declines (a clipping onset, a state off the fused dynamics' path), a non-finite command, a
+residual the pull-back cannot absorb, a state the check must close, a passive joint at its stop.
+That period is undone (every state it changed is restored from a copy taken at its start) and run
+again by the Python loop, which then records its events, raises its errors or ends the run,
+identically. The caller (:mod:`obr_pin.sim.segment`) keeps out of a segment the periods only
+Python does (fault onsets, motion capture, encoder noise, active faults) and refreshes the loop
+keeper's pseudo-inverses between segments.
 
 numba caches a kernel keyed on its own file only; :func:`run_segment` calls the kernels of
 :mod:`~obr_pin.sim._kernels.mechanics`, :mod:`~obr_pin.sim._kernels.closure`,
@@ -59,7 +61,7 @@ def _substep(mech: Any, keep: Any) -> bool:
      axes, stop_table, work_links, work_motors, energy, q_next, joint_torque, end_stop, end_contact, ddq, start,
      _, _, _) = mech  # fmt: skip
     (a_rotation, a_error, b_rotation, b_error, weld_error, residual, position_pinv, passive, jacobian, velocity_pinv,
-     velocity_error, limit, sizes, figures, _, _, _, _, _, _, _, _, _, _) = keep  # fmt: skip
+     velocity_error, limit, sizes, figures, _, _, _, _, _, _, _, _, _, _, _) = keep  # fmt: skip
     if start[0] == 0.0:  # the forces and accelerations at the state are not known yet
         loss = tendons(q, v, motor_angle, motor_speed, axes, drive, joint_torque, tendon)
         start[1] = loss + stops(q, v, axes, stop_table, joint_torque, stop_torque, contact)
@@ -119,6 +121,7 @@ def _save(state: Any, backup: Any) -> None:
 def run_segment(
     first: int, stop: int, tick: int, check_every: int, daq: Any, mech: Any, keep: Any, tip: Any, channels: Any,
     law: Any,
+    progress: Any,
 ) -> int:  # fmt: skip
     """Periods ``first .. stop - 1`` (see the module docstring), the first starting at the
     mechanics' ``tick``, with the loop check after every period that ends on a multiple of
@@ -146,13 +149,15 @@ def run_segment(
             stop, tip_t and tip.
         law: ``CompiledLaw.arguments`` (:func:`obr_pin._law_kernels.law_tick`; a tick it declines
             goes to the Python loop).
+        progress: (1,) int64, the first period not yet completed, written after each (the caller's
+            books follow it even when an interrupt arrives as the call returns).
     """
     (encoder_zero, counts_per_rad, theta_at_zero, resolution, constant, continuous, peak, budget, thermal, derated,
      pending, previous_limited, period) = daq  # fmt: skip
     (handle, q, v, link, motor_angle, motor_speed, tendon, stop_torque, contact, torque, _, substeps, _, _, axes,
      _, _, _, energy, _, _, _, _, _, start, passive_index, passive_low, passive_high) = mech  # fmt: skip
     (_, _, _, _, _, _, _, _, _, _, _, _, _, figures, closure, closure_placements, kinds, joints1, joints2, place1,
-     place2, rows, residual, tolerance) = keep  # fmt: skip
+     place2, rows, residual, closed_at, tolerance) = keep  # fmt: skip
     placements, parent, frame, tip_every = tip
     (t, counts_out, reference, reference_rate, reference_acceleration, command_out, applied_out, limited_out,
      theta_out, dtheta_out, motor_out, speed_out, tendon_out, stop_out, tip_t, tip_out) = channels  # fmt: skip
@@ -191,6 +196,7 @@ def run_segment(
             ok = ok and within(q, passive_index, passive_low, passive_high)
             if ok and (tick + k - first + 1) % check_every == 0:  # LoopKeeper.check's measurement
                 forward_kinematics(closure, q)
+                closed_at[:] = np.nan  # the closure's placements are no longer those of its G
                 size = loop_residual(closure_placements, kinds, joints1, joints2, place1, place2, rows, residual)
                 if size > figures[2]:
                     figures[2] = size
@@ -200,4 +206,5 @@ def run_segment(
         if not ok:
             _save(backup, state)
             return k
+        progress[0] = k + 1
     return stop
