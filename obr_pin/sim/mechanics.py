@@ -11,7 +11,10 @@ motor i to link axis i with a link-side torque
 while its drive torque stays below stiction); past a mechanical stop the link meets a compliant,
 unilateral stop torque (:func:`obr_pin.sim._kernels.stops`); the links move by
 ``pin.constraintDynamics`` with these torques on their actuated joints (loop closures with
-Baumgarte stabilisation, kept closed by :class:`~obr_pin.sim.closure.LoopKeeper`).
+Baumgarte stabilisation, kept closed by :class:`~obr_pin.sim.closure.LoopKeeper`). Where the
+native shim is built (``Mechanics.native``), that call, the constraint Jacobian and the needle tip
+run in it (the same Pinocchio algorithms from compiled code), so that the compiled segments of
+:mod:`obr_pin.sim.segment` and this Python stepping compute the same numbers.
 
 Integration: velocity Verlet in kick-drift-kick form, ``substeps`` per control period, one
 closed-loop dynamics evaluation per step; friction enters the motors' kicks as impulses (time
