@@ -31,7 +31,8 @@ from obr_pin.experiment.recording import Recording, stack_events
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.io import check_writable
 from obr_pin.sim import _kernels
-from obr_pin.sim.faults import BlockedAxis, EncoderJump, Fault, FrozenEncoder, TendonSlip, TorqueSpike, describe
+from obr_pin.sim.fault_schedule import FaultSchedule
+from obr_pin.sim.faults import Fault, describe
 from obr_pin.sim.segment import Segments
 from obr_pin.sim.truth import TruthRecord, truth_path
 from obr_pin.validation import finite_vector
@@ -158,13 +159,7 @@ class _Run:
         self.plant, self.experiment, self.controller = plant, experiment, controller
         period = plant.control_period
         self.faults = faults
-        # (tick it strikes, fault), in order; active encoder faults and torque spikes per tick
-        self._due = sorted(((round(f.at / period), i, f) for i, f in enumerate(faults)), key=lambda x: x[:2])
-        self._encoder_faults: list[tuple[int, int]] = []  # (axis index, frozen count or offset code)
-        self._frozen: dict[int, int] = {}
-        self._offsets = np.zeros(5, dtype=np.int64)
-        self._jumped = False
-        self._spikes: list[tuple[int, int, float]] = []  # (axis index, end tick, torque)
+        self.schedule = FaultSchedule(faults, period)
         self.samples, self.tip_every = samples, tip_every
         self.buffers = _Buffers(samples, tip_every)
         self.done = 0
@@ -243,10 +238,11 @@ class _Run:
             counts += np.round(encoders.noise(5)).astype(np.int64)
             b.counts[k] = counts
             theta = conversion.theta(counts)
-        if self._due and k >= self._due[0][0]:
-            self._strike(k)
-        if self._encoder_faulty:
-            counts = self._fault_counts(counts)
+        onset = self.schedule.next_onset
+        if onset is not None and k >= onset:
+            self.schedule.strike(k, plant)
+        if self.schedule.encoder_faulty:
+            counts = self.schedule.counts(counts)
             b.counts[k] = counts
             theta = conversion.theta(counts)
         if self.tabled:
@@ -274,7 +270,7 @@ class _Run:
             b.tip_t[k // self.tip_every], b.tip[k // self.tip_every] = t, mechanics.needle_tip()
         if self.capture_every and k % self.capture_every == 0:
             plant.mocap.capture(t, mechanics.q)
-        disturbance = self._disturbance(k) if self._spikes else None
+        disturbance = self.schedule.disturbance(k)
         derating = plant._advance(command, b.applied[k], b.limited[k], disturbance)
         self.done = k + 1
         if _kernels.limiting_began(b.limited[k], self.previous_limited) or derating or mechanics.contacts:
@@ -297,45 +293,6 @@ class _Run:
         b.reference[:] = source.theta[rows]
         b.rate[:] = np.nan if source.dtheta is None else source.dtheta[rows]
         b.acceleration[:] = np.nan if source.ddtheta is None else source.ddtheta[rows]
-
-    @property
-    def _encoder_faulty(self) -> bool:
-        return bool(self._frozen) or self._jumped
-
-    def _strike(self, k: int) -> None:
-        """Start the faults due at tick k."""
-        mechanics = self.plant.mechanics
-        while self._due and self._due[0][0] <= k:
-            _, _, fault = self._due.pop(0)
-            axis = fault.axis - 1
-            if isinstance(fault, BlockedAxis):
-                angle = float(mechanics.q[mechanics.axes[axis]])
-                mechanics.block(axis, angle, angle)
-            elif isinstance(fault, TendonSlip):
-                mechanics.slip_tendon(axis, fault.angle)
-            elif isinstance(fault, TorqueSpike):
-                self._spikes.append((axis, k + max(1, round(fault.duration / self.plant.control_period)), fault.torque))
-            elif isinstance(fault, FrozenEncoder):
-                if axis not in self._frozen:
-                    self._frozen[axis] = int(
-                        self.plant.encoders.read(mechanics.motor_angle)[axis] + self._offsets[axis]
-                    )
-            elif isinstance(fault, EncoderJump):
-                self._offsets[axis] += fault.counts
-                self._jumped = True
-
-    def _fault_counts(self, counts: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-        faulty = counts + self._offsets
-        for axis, value in self._frozen.items():
-            faulty[axis] = value
-        return faulty
-
-    def _disturbance(self, k: int) -> FloatArray:
-        torque = np.zeros(5)
-        self._spikes = [(axis, end, value) for axis, end, value in self._spikes if k < end]
-        for axis, _, value in self._spikes:
-            torque[axis] += value
-        return torque
 
     def _rig_events(self, k: int, t: float, derating: bool) -> None:
         limited = self.buffers.limited[k]

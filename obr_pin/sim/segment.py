@@ -112,11 +112,12 @@ class Segments:
         period not run and whether the Python loop must run it (an event, a fault, a capture, a
         refresh that raised; always where no period ran)."""
         run, mechanics = self._run, self._mechanics
-        if run._encoder_faulty or run._spikes or mechanics.crash is not None:
+        if run.schedule.active or mechanics.crash is not None:
             return k, True
         stop, python = min(limit, run.samples), False
-        if run._due and run._due[0][0] < stop:
-            stop, python = run._due[0][0], True
+        onset = run.schedule.next_onset
+        if onset is not None and onset < stop:
+            stop, python = onset, True
         if run.capture_every:
             capture = -(-k // run.capture_every) * run.capture_every
             if capture < stop:
