@@ -1,25 +1,27 @@
-"""Controller laws a rig can run inside its own compiled loop, and the seam they pass through.
+"""Controller laws a rig can run inside its own compiled loop: their per-tick kernels and
+:func:`law_tick`.
 
 A controller's ``update`` costs a Python call, a ``Measurement`` and a ``Reference`` a period (about
 10 us); where its law is plain arithmetic on arrays it can also offer it compiled: ``compiled_law()``
-returns a :class:`CompiledLaw` (or None where this configuration has none), and a rig that runs
-periods in compiled code (the simulated rig, :mod:`obr_pin.sim.segment`) calls :func:`law_tick`
-instead of ``update`` for the periods of a segment. The law's state lives in the controller's own
-array (``CompiledLaw.state``, edited in place by both routes), so the per-period ``update`` and the
-compiled loop compute the same numbers, bit for bit (``tests/sim/test_segment.py``); after a segment
-the rig calls ``finish(t)`` with the time of the segment's last period, so the controller's Python
-side (the time of its last sample) follows.
+returns a :class:`~obr_pin.experiment.compiled_law.CompiledLaw` (or None where this configuration
+has none), and a rig that runs periods in compiled code (the simulated rig,
+:mod:`obr_pin.sim.segment`) calls :func:`law_tick` instead of ``update`` for the periods of a
+segment. The law's state lives in the controller's own array (``CompiledLaw.state``, edited in
+place by both routes), so the per-period ``update`` and the compiled loop compute the same numbers,
+bit for bit (``tests/sim/test_segment.py``); after a segment the rig calls ``finish(t)`` with the
+time of the segment's last period, so the controller's Python side (the time of its last sample)
+follows.
 
-This module sits below every package (of obr_pin it imports only the robot's fused dynamics
-kernels, :mod:`obr_pin._fused_kernels`): the controllers (:mod:`obr_pin.control`) and the rig
-(:mod:`obr_pin.sim`) both build on it, and neither on the other.
+This module sits below the controllers (:mod:`obr_pin.control`) and the rig (:mod:`obr_pin.sim`),
+which both build on it and neither on the other; of obr_pin it imports only the robot's fused
+dynamics kernels (:mod:`obr_pin._fused_kernels`); the laws' layouts are described in
+:mod:`obr_pin.experiment.compiled_law`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import numba
 import numpy as np
@@ -29,9 +31,6 @@ from numba.extending import overload
 from obr_pin._fused_kernels import state_terms
 
 __all__ = [
-    "LAW_CT",
-    "LAW_PD",
-    "CompiledLaw",
     "clip_mask",
     "computed_torque_command",
     "friction_law",
@@ -43,47 +42,6 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 _jit = numba.njit(cache=True, nogil=True)
-
-#: :class:`~obr_pin.control.JointPD` without a model-based feed-forward. parameters rows: kp, kd,
-#: bias, gravity (a constant G, zero), gear ratio, (1 / T, blend, 0, 0, 0); state rows: the previous
-#: sample, the rate, (1 if there is a previous sample, 0, 0, 0, 0).
-LAW_PD = 1
-#: :class:`~obr_pin.control.ComputedTorque` on the believed model's fused dynamics (no identified
-#: gravity, no stretch). parameters rows: kp, kd, gear ratio, friction_error_rate, torque limit,
-#: the rate filter's blend, (T, the friction law's regularisation speed, 1 with friction, 1 for the
-#: dynamics at the measured state (0: at the reference), 0); state rows: the filter's previous
-#: sample, its rate, (1 once started, saturated ticks, 0, 0, 0), the clipped axes (1/0), the
-#: feed-forward; extra: (the friction table (5, 8), the robot's fused dynamics arguments (zero
-#: acceleration, then its bound tuple), the M, h, G and torque buffers).
-LAW_CT = 2
-
-
-class CompiledLaw(NamedTuple):
-    """A controller's law as :func:`law_tick` runs it.
-
-    Attributes:
-        kind: which law (:data:`LAW_PD`, :data:`LAW_CT`).
-        parameters: (rows, 5) float64, constant during a run (the layout of the kind's docstring).
-        state: (rows, 5) float64, the controller's own state, edited in place a tick.
-        finish: called after a segment with the time [s] of its last period (the controller takes
-            its state back where it keeps it elsewhere too).
-        load: called before a segment (the controller puts its state into ``state``), or None.
-        extra: further arrays of the law (see its kind), or None.
-    """
-
-    kind: int
-    parameters: FloatArray
-    state: FloatArray
-    finish: Callable[[float], None]
-    load: Callable[[], None] | None = None
-    extra: tuple[Any, ...] | None = None
-
-    @property
-    def arguments(self) -> tuple[Any, ...]:
-        """The law as :func:`law_tick` takes it."""
-        if self.extra is None:
-            return (self.kind, self.parameters, self.state)
-        return (self.kind, self.parameters, self.state, self.extra)
 
 
 @_jit
@@ -237,7 +195,7 @@ def _law_tick(law, theta, target, rate, acceleration, command):  # unannotated: 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _pd_tick(parameters: FloatArray, state: FloatArray, theta: FloatArray, target: FloatArray,
              command: FloatArray) -> bool:  # fmt: skip
-    """:data:`LAW_PD`: :class:`~obr_pin.control.JointPD`'s ``update`` after its checks."""
+    """``LAW_PD``: :class:`~obr_pin.control.JointPD`'s ``update`` after its checks."""
     pd_command(
         theta, target, state[0], state[1], state[2, 0] != 0.0, parameters[5, 0], parameters[5, 1], parameters[0],
         parameters[1], parameters[2], parameters[3], parameters[4], state[1], command,
@@ -249,7 +207,7 @@ def _pd_tick(parameters: FloatArray, state: FloatArray, theta: FloatArray, targe
 @numba.njit(cache=True, nogil=True, inline="always")
 def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: FloatArray, target: FloatArray,
              rate_ref: FloatArray, acceleration_ref: FloatArray, command: FloatArray) -> bool:  # fmt: skip
-    """:data:`LAW_CT`: :class:`~obr_pin.control.ComputedTorque`'s ``update`` after its checks (the
+    """``LAW_CT``: :class:`~obr_pin.control.ComputedTorque`'s ``update`` after its checks (the
     rate filter, the model's fused dynamics, eq. 48 with friction, the clip); False where the fused
     dynamics leave the usual path or an axis starts being clipped (an event)."""
     friction, zero, bound, mass, h, gravity, torque = extra

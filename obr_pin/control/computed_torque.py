@@ -51,7 +51,6 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin._law_kernels import LAW_CT, CompiledLaw
 from obr_pin.closed_loop.compiled import ActuatedTerms
 from obr_pin.control._common import (
     RateFilter,
@@ -66,6 +65,7 @@ from obr_pin.control.belief import Belief
 from obr_pin.control.gains import DEFAULT_KD, DEFAULT_KP, DEFAULT_RATE_CUTOFF
 from obr_pin.control.stability import gravity_stiffness
 from obr_pin.errors import InputError, ObrPinError
+from obr_pin.experiment.compiled_law import LAW_CT, CompiledLaw
 from obr_pin.validation import finite_vector
 
 __all__ = ["ComputedTorque"]

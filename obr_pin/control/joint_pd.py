@@ -21,8 +21,9 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from obr_pin._law_kernels import LAW_PD, CompiledLaw, pd_command
+from obr_pin._law_kernels import pd_command
 from obr_pin.errors import InputError, ObrPinError
+from obr_pin.experiment.compiled_law import LAW_PD, CompiledLaw
 from obr_pin.experiment.signals import Measurement, Reference
 from obr_pin.robot import Robot
 from obr_pin.validation import finite_vector, positive_number

@@ -4,9 +4,11 @@ Imported by the simulator, identification and control alike; it imports none of 
 
 * signals: :class:`Reference`, :class:`Measurement`, :class:`EncoderConversion`;
 * protocol: :class:`Controller`, :class:`Experiment`, :class:`Rig`, :class:`Event`, reference sources;
+* compiled_law: :class:`CompiledLaw`, a controller's law for a rig's compiled loop;
 * recording: :class:`Recording` (one file, checksummed), :class:`MarkerStream`, :class:`MarkerSpec`.
 """
 
+from obr_pin.experiment.compiled_law import CompiledLaw
 from obr_pin.experiment.protocol import (
     Controller,
     Event,
@@ -23,6 +25,7 @@ from obr_pin.experiment.signals import AXES, DESIGN_COUNTS_PER_REVOLUTION, Encod
 __all__ = [
     "AXES",
     "DESIGN_COUNTS_PER_REVOLUTION",
+    "CompiledLaw",
     "Controller",
     "EncoderConversion",
     "Event",

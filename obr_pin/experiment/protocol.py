@@ -51,7 +51,7 @@ class Controller(Protocol):
     ``update(t, measurement, reference)`` is called once a period, ``t`` [s] from the run's start.
     A controller may also have ``drain_events() -> Sequence[Event]`` (its safety events since the
     last call); rigs collect them into the recording. And it may offer its law compiled,
-    ``compiled_law() -> obr_pin._law_kernels.CompiledLaw | None``, for a rig that runs periods in
+    ``compiled_law() -> CompiledLaw | None`` (:mod:`obr_pin.experiment.compiled_law`), for a rig that runs periods in
     compiled code (the simulated rig: :mod:`obr_pin.sim.segment`); the rig then calls ``update`` only
     for the ticks the compiled law declines (those with events), with the same results.
     """

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from obr_pin._law_kernels import LAW_CT, LAW_PD, CompiledLaw
 from obr_pin.errors import InputError, ObrPinError
+from obr_pin.experiment.compiled_law import LAW_CT, LAW_SHAPES, CompiledLaw
 from obr_pin.experiment.protocol import HeldReference, ReferenceTable
 from obr_pin.sim._kernels.segment import run_segment
 from obr_pin.sim.closure import CHECK_PERIODS
@@ -38,10 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Segments", "compiled_law_of"]
 
-_KNOWN_LAWS = (LAW_PD, LAW_CT)
-# (parameters, state) shapes of each law kind (obr_pin._law_kernels), checked before compiled code
-_SHAPES = {LAW_PD: ((6, 5), (3, 5)), LAW_CT: ((7, 5), (5, 5))}
-_CT_EXTRA = 7
+_CT_EXTRA = 7  # the arrays of a computed-torque law's extra
 
 
 def compiled_law_of(controller: object) -> CompiledLaw | None:
@@ -61,9 +58,13 @@ def compiled_law_of(controller: object) -> CompiledLaw | None:
     if law is None:
         return None
     name = kind.__name__
-    if not isinstance(law, CompiledLaw) or law.kind not in _KNOWN_LAWS:
-        raise InputError(f"{name}.compiled_law() must return a CompiledLaw of a known kind {_KNOWN_LAWS}, not {law!r}")
-    for array, shape, what in zip((law.parameters, law.state), _SHAPES[law.kind], ("parameters", "state"), strict=True):
+    if not isinstance(law, CompiledLaw) or law.kind not in LAW_SHAPES:
+        raise InputError(
+            f"{name}.compiled_law() must return a CompiledLaw of a known kind {tuple(LAW_SHAPES)}, not {law!r}"
+        )
+    for array, shape, what in zip(
+        (law.parameters, law.state), LAW_SHAPES[law.kind], ("parameters", "state"), strict=True
+    ):
         if not (
             isinstance(array, np.ndarray) and array.dtype == np.float64 and array.shape == shape
             and array.flags.c_contiguous and array.flags.writeable

@@ -19,7 +19,7 @@ import obr_pin
 from obr_pin.closed_loop import native
 from obr_pin.control import Belief, ComputedTorque, JointPD
 from obr_pin.errors import InputError
-from obr_pin.experiment import Event, HeldReference, Measurement, Recording, Reference, ReferenceTable
+from obr_pin.experiment import CompiledLaw, Event, HeldReference, Measurement, Recording, Reference, ReferenceTable
 from obr_pin.sim import Plant, TruthRecord, as_built, nominal
 from obr_pin.sim.faults import BlockedAxis, TorqueSpike
 
@@ -277,7 +277,7 @@ def test_a_malformed_compiled_law_is_a_typed_error() -> None:
 
     class Narrow(JointPD):
         def compiled_law(self):  # type: ignore[no-untyped-def]
-            return law._replace(state=np.zeros((1, 5)))  # the kernel would write past it
+            return CompiledLaw(law.kind, law.parameters, np.zeros((1, 5)), law.finish)  # the kernel would write past it
 
         update = JointPD.update  # its own law: the rig would take the compiled one
 
