@@ -137,15 +137,16 @@ class LoopKeeper:
         self._refreshed_at = tick
         self._keep_args = None  # the kernel's argument tuples hold the pseudo-inverses: rebuild them
 
-    def refresh_needed(self, tick: int) -> bool:
-        """Whether a period starting at ``tick`` refreshes the pseudo-inverses first."""
-        return self._position_pinv is None or tick - self._refreshed_at >= REFRESH_PERIODS
-
     def refresh_due(self) -> int | None:
-        """The tick from which a step refreshes the pseudo-inverses (None: the next step does)."""
+        """The tick from which a period refreshes the pseudo-inverses first (None: the next does)."""
         if self._position_pinv is None:
             return None
         return self._refreshed_at + REFRESH_PERIODS
+
+    def refresh_needed(self, tick: int) -> bool:
+        """Whether a period starting at ``tick`` refreshes the pseudo-inverses first."""
+        due = self.refresh_due()
+        return due is None or tick >= due
 
     def segment_arguments(self) -> tuple[object, ...] | None:
         """The keeper's arrays for :func:`obr_pin.sim._kernels.segment.run_segment` (its ``keep``
