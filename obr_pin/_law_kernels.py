@@ -210,7 +210,8 @@ def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: Float
     """``LAW_CT``: :class:`~obr_pin.control.ComputedTorque`'s ``update`` after its checks (the
     rate filter, the model's fused dynamics, eq. 48 with friction, the clip); False where the fused
     dynamics leave the usual path or an axis starts being clipped (an event)."""
-    friction, zero, bound, mass, h, gravity, torque = extra
+    friction, zero, bound, mass, h, gravity, torque, work = extra
+    dtheta_ref, ddtheta_ref, clipped = work
     kp, kd, gear_ratio, error_rate = parameters[0], parameters[1], parameters[2], parameters[3]
     limit, blend = parameters[4], parameters[5]
     period, regularisation = parameters[6, 0], parameters[6, 1]
@@ -222,18 +223,14 @@ def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: Float
         rate[:] = 0.0
         previous[:] = theta
         state[2, 0] = 1.0
-    dtheta_ref, ddtheta_ref = np.zeros(5), np.zeros(5)
-    for i in range(5):
-        if not math.isnan(rate_ref[i]):
-            dtheta_ref[i] = rate_ref[i]
-        if not math.isnan(acceleration_ref[i]):
-            ddtheta_ref[i] = acceleration_ref[i]
+    for i in range(5):  # a rate or acceleration the reference does not give is zero
+        dtheta_ref[i] = 0.0 if math.isnan(rate_ref[i]) else rate_ref[i]
+        ddtheta_ref[i] = 0.0 if math.isnan(acceleration_ref[i]) else acceleration_ref[i]
     neutral, q, seed_head, seed_tail, closure, passive, terms = bound
     at_theta, at_rate = (theta, rate) if measured else (target, dtheta_ref)
     if not state_terms(at_theta, at_rate, zero, False, False, neutral, q, seed_head, seed_tail, closure, passive,
                        terms, mass, h, gravity, torque):  # fmt: skip
         return False
-    clipped = np.empty(5, dtype=np.bool_)
     anything = computed_torque_command(
         mass, h, gravity, gravity, ddtheta_ref, target, theta, dtheta_ref, rate, kp, kd, gear_ratio, error_rate,
         friction, regularisation, has_friction, limit, state[4], command, clipped,

@@ -232,7 +232,8 @@ class ComputedTorque(BeliefController):
             self.dynamics_at == "measured",
         )  # fmt: skip
         table = self._no_friction if friction is None else friction.packed
-        extra = (table, zero, bound, self._terms.M, self._terms.h, self._terms.G, torque)
+        work = (np.zeros(5), np.zeros(5), np.zeros(5, dtype=bool))  # the tick's reference rate, acceleration, clip
+        extra = (table, zero, bound, self._terms.M, self._terms.h, self._terms.G, torque, work)
         state = np.zeros((5, 5))
         return CompiledLaw(LAW_CT, parameters, state, lambda t: self._take_state(state, t),
                            lambda: self._give_state(state), extra)  # fmt: skip

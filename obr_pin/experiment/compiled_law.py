@@ -29,7 +29,8 @@ LAW_PD = 1
 #: dynamics at the measured state (0: at the reference), 0); state rows: the filter's previous
 #: sample, its rate, (1 once started, saturated ticks, 0, 0, 0), the clipped axes (1/0), the
 #: feed-forward; extra: (the friction table (5, 8), the robot's fused dynamics arguments (zero
-#: acceleration, then its bound tuple), the M, h, G and torque buffers).
+#: acceleration, then its bound tuple), the M, h, G and torque buffers, a tick's work buffers:
+#: reference rate and acceleration, clipped axes).
 LAW_CT = 2
 
 

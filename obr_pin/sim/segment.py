@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Segments", "compiled_law_of"]
 
-_CT_EXTRA = 7  # the arrays of a computed-torque law's extra
+_CT_EXTRA = 8  # the entries of a computed-torque law's extra (obr_pin.experiment.compiled_law.LAW_CT)
 
 
 def compiled_law_of(controller: object) -> CompiledLaw | None:
