@@ -91,6 +91,39 @@ def test_sliding_friction_is_the_law_at_the_sliding_speed(built) -> None:
         np.testing.assert_allclose(after, speed, rtol=1e-10)  # the fixed-point iteration's tolerance
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_kick_solves_backward_euler_near_the_stiction_threshold_too(built, seed: int) -> None:
+    """Kicks whose free speed lies just past the stiction impulse (where the slip level at a slow
+    slide exceeds the stiction level by the viscous part, and a plain fixed-point iteration
+    overshoots past rest) and far past it: the motor sticks exactly when |free| <= h F_s / J,
+    otherwise its new speed w1, of free's sign, solves J (w1 - free) = -h f(w1) to the solver's
+    1e-12 relative."""
+    from obr_pin.sim import _kernels
+
+    rng = np.random.default_rng(seed)
+    plant = Plant(built, seed=1)
+    drive, packed, friction = plant.mechanics.drive, built.friction.packed, built.friction
+    half_step = 0.5 * plant.control_period
+    compliance = half_step / drive[3]  # h / J per axis
+    for _ in range(400):
+        side = rng.choice([1.0, -1.0], 5)
+        threshold = compliance * np.where(side > 0, friction.stiction[:, 0], friction.stiction[:, 1])
+        margin = np.where(rng.random(5) < 0.5, rng.uniform(-0.02, 0.05, 5), rng.uniform(0.0, 50.0, 5))
+        free = side * threshold * (1.0 + margin)
+        speed = rng.normal(0.0, 5.0, 5)
+        torque = drive[3] * (free - speed) / half_step  # no tendon torque: free is w0 + h u / J
+        after, energy = np.zeros(5), np.zeros(2)
+        _kernels.motor_kick(speed, torque, np.zeros(5), half_step, drive, packed, after, energy)
+        np.testing.assert_allclose(speed + half_step * torque / drive[3], free, rtol=1e-12)
+        for i in range(5):
+            if abs(free[i]) <= threshold[i] * (1 + 1e-12):
+                assert after[i] == 0.0 or abs(abs(free[i]) - threshold[i]) < 1e-12 * threshold[i]
+                continue
+            assert np.sign(after[i]) == side[i] and after[i] != 0.0
+            residual = after[i] - free[i] + side[i] * compliance[i] * friction.axis_level(i, after[i])
+            assert abs(residual) <= 1e-12 * abs(free[i]) + 1e-13, (i, free[i], after[i], residual)
+
+
 def test_friction_levels_off_with_speed(built) -> None:
     friction = built.friction
     slow, fast, faster = (friction.torque(np.full(5, w)) for w in (5.0, 200.0, 400.0))

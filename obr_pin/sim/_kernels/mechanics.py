@@ -54,6 +54,52 @@ def slip_level(friction: np.ndarray, axis: int, w: float) -> float:
 
 
 @_jit
+def _slip_with_slope(row: np.ndarray, side: int, speed: float) -> tuple[float, float]:
+    """:func:`slip_level` of one axis's table ``row`` on ``side`` (0: w > 0, 1: w < 0) at ``speed``
+    = |w| > 0 [rad/s], and its derivative in the speed [N m s/rad]."""
+    coulomb, stribeck, saturation = row[side], row[6], row[7]
+    bump = math.exp(-((speed / stribeck) ** 2))
+    level = math.tanh(speed / saturation)
+    peak = row[2 + side] - coulomb
+    value = coulomb + peak * bump + row[4 + side] * saturation * level
+    slope = -2.0 * peak * bump * speed / (stribeck * stribeck) + row[4 + side] * (1.0 - level * level)
+    return value, slope
+
+
+@_jit
+def _sliding_speed(row: np.ndarray, side: int, target: float, compliance: float) -> float:
+    """The root s in (0, target) of s - target + compliance f(s) = 0 [rad/s] (f the slip level of
+    ``row`` on ``side``, ``compliance`` = h / J): safeguarded Newton, bisection wherever a step would
+    leave the bracket. The bracket holds a root whenever the motor slides (target > compliance F_s,
+    the stiction level being f at zero speed); converged when a step is within 1e-13 + 1e-12 s
+    (60 evaluations at most: bisection alone halves the bracket to that width from 1e4 rad/s)."""
+    low, high = 0.0, target
+    value, slope = _slip_with_slope(row, side, target)
+    s = target - compliance * value  # the first fixed-point iterate
+    if not low < s < high:
+        s = 0.5 * (low + high)
+    for _ in range(60):
+        value, slope = _slip_with_slope(row, side, s)
+        g = s - target + compliance * value
+        if g == 0.0:
+            break
+        if g > 0.0:
+            high = s
+        else:
+            low = s
+        derivative = 1.0 + compliance * slope
+        updated = s - g / derivative if derivative > 0.0 else math.inf
+        if not low <= updated <= high:  # outside the bracket (or no usable slope): bisect
+            updated = 0.5 * (low + high)
+        tolerance = 1e-13 + 1e-12 * updated
+        converged = abs(updated - s) <= tolerance or high - low <= tolerance
+        s = updated
+        if converged:
+            break
+    return s
+
+
+@_jit
 def motor_kick(
     speed: np.ndarray,
     torque: np.ndarray,
@@ -70,7 +116,8 @@ def motor_kick(
     Backward Euler in the friction: J (w1 - free) = -h f(w1), f set-valued at rest. The motor
     sticks (w1 = 0) when the impulse the other torques give, J free, is within the stiction
     impulse h F_s of that direction; otherwise it slides on with the slip level at its new speed,
-    w1 = free -+ h f(w1) / J, solved by fixed-point iteration (contraction h |f'| / J < 0.4 here).
+    w1 = free -+ h f(w1) / J, whose root between rest and ``free`` :func:`_sliding_speed` finds
+    (to 1e-12 relative).
     """
     for i in range(speed.shape[0]):
         ratio, inertia = drive[0, i], drive[3, i]
@@ -81,18 +128,7 @@ def motor_kick(
             side = 0 if free > 0.0 else 1
             sign = 1.0 if free > 0.0 else -1.0
             if abs(free) > h * friction[i, 2 + side] / inertia:  # beyond stiction: it slides
-                w1 = free - sign * h * slip_level(friction, i, free) / inertia
-                for _ in range(50):  # contraction h |df/dw| / J < 0.4 for these drives: converges
-                    if sign * w1 <= 0.0:  # the slip level would stop it: it sticks at rest
-                        w1 = 0.0
-                        break
-                    updated = free - sign * h * slip_level(friction, i, w1) / inertia
-                    converged = abs(updated - w1) <= 1e-13 + 1e-12 * abs(w1)
-                    w1 = updated
-                    if converged:
-                        break
-                if sign * w1 < 0.0:
-                    w1 = 0.0
+                w1 = sign * _sliding_speed(friction[i], side, abs(free), h / inertia)
         mean = 0.5 * (w0 + w1)
         energy[0] += h * torque[i] * mean
         energy[1] += inertia * (free - w1) * mean
