@@ -149,6 +149,7 @@ def state_terms(
     dtheta: FloatArray,
     ddtheta: FloatArray,
     with_acceleration: bool,
+    with_gravity: bool,
     check_limits: bool,
     neutral: FloatArray,
     q: FloatArray,
@@ -162,14 +163,16 @@ def state_terms(
     g_out: FloatArray,
     torque_out: FloatArray,
 ) -> bool:
-    """The closed q at ``theta`` into ``q`` and M_a, h_a, g_a (tau_a with ``with_acceleration``) of
-    one state on the usual path: True, or False where the caller's Python path must decide.
+    """The closed q at ``theta`` into ``q`` and M_a, h_a, g_a (g_a only ``with_gravity``, else
+    ``g_out`` is not touched; tau_a with ``with_acceleration``) of one state on the usual path: True,
+    or False where the caller's Python path must decide.
     ``terms``: :attr:`~obr_pin.closed_loop.CompiledClosure.fused_terms`."""
     if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
         closure[-1][:] = np.nan
         return False
     status = native_kernels.closed_terms(
-        q, closure, dtheta, ddtheta, with_acceleration, terms[1], terms[0], mass_out, h_out, g_out, torque_out
+        q, closure, dtheta, ddtheta, with_acceleration, with_gravity, terms[1], terms[0], mass_out, h_out, g_out,
+        torque_out,
     )
     return status == kernels.CLOSED and _passive_within(q, check_limits, *passive)
 
@@ -196,7 +199,7 @@ def dynamics_batch(
     no_acceleration, torque = terms[2], terms[3]
     for i in range(start, thetas.shape[0]):
         if not state_terms(
-            thetas[i], dthetas[i], no_acceleration, False, check_limits, neutral, q, seed_head, seed_tail, closure,
+            thetas[i], dthetas[i], no_acceleration, False, True, check_limits, neutral, q, seed_head, seed_tail, closure,
             passive, terms, mass_out[i], h_out[i], g_out[i], torque,
         ):  # fmt: skip
             return i

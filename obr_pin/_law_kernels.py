@@ -107,7 +107,8 @@ def computed_torque_command(
 ) -> bool:
     """Eq. 48 on the links, then through the gear, with the friction law at the demanded speed:
     feed_forward = M ddtheta_ref + h - G_model + gravity [N m, link side] (h holds G_model: the
-    law's gravity may be the identified one), with e = target - theta [rad], command = r
+    law's gravity may be the identified one; both zero where it is the model's own), with
+    e = target - theta [rad], command = r
     (feed_forward + Kp e + Kd (dtheta_ref - rate)) + F((dtheta_ref + lambda e) / r)
     [N m, motor side] (F only ``has_friction``); ``clipped`` marks |command| above ``limit``
     (the caller clips), the return whether any is."""
@@ -228,11 +229,13 @@ def _ct_tick(parameters: FloatArray, state: FloatArray, extra: Any, theta: Float
         ddtheta_ref[i] = 0.0 if math.isnan(acceleration_ref[i]) else acceleration_ref[i]
     neutral, q, seed_head, seed_tail, closure, passive, terms = bound
     at_theta, at_rate = (theta, rate) if measured else (target, dtheta_ref)
-    if not state_terms(at_theta, at_rate, zero, False, False, neutral, q, seed_head, seed_tail, closure, passive,
-                       terms, mass, h, gravity, torque):  # fmt: skip
+    # no generalised gravity pass: h holds the model's gravity, the law's own (zero for both G terms,
+    # as the controller's update passes them)
+    if not state_terms(at_theta, at_rate, zero, False, False, False, neutral, q, seed_head, seed_tail, closure,
+                       passive, terms, mass, h, gravity, torque):  # fmt: skip
         return False
     anything = computed_torque_command(
-        mass, h, gravity, gravity, ddtheta_ref, target, theta, dtheta_ref, rate, kp, kd, gear_ratio, error_rate,
+        mass, h, zero, zero, ddtheta_ref, target, theta, dtheta_ref, rate, kp, kd, gear_ratio, error_rate,
         friction, regularisation, has_friction, limit, state[4], command, clipped,
     )  # fmt: skip
     if anything:

@@ -135,6 +135,7 @@ def dynamics_terms(
     gravity: FloatArray,
     ddtheta: FloatArray,
     with_acceleration: bool,
+    with_gravity: bool,
     mass_out: FloatArray,
     nonlinear_out: FloatArray,
     gravity_out: FloatArray,
@@ -147,10 +148,10 @@ def dynamics_terms(
         factored, tau, gamma, bias,
     )  # fmt: skip
     project_dynamics(
-        basis, bias, mass, nonlinear, gravity, ddtheta, with_acceleration, mass_out, nonlinear_out, gravity_out,
-        torque_out,
+        basis, bias, mass, nonlinear, gravity, ddtheta, with_acceleration, with_gravity, mass_out, nonlinear_out,
+        gravity_out, torque_out,
     )  # fmt: skip
-    finite = all_finite(mass_out) and all_finite(nonlinear_out) and all_finite(gravity_out)
+    finite = all_finite(mass_out) and all_finite(nonlinear_out) and (not with_gravity or all_finite(gravity_out))
     return finite and (not with_acceleration or all_finite(torque_out))
 
 
@@ -163,14 +164,16 @@ def project_dynamics(
     gravity: FloatArray,
     ddtheta: FloatArray,
     with_acceleration: bool,
+    with_gravity: bool,
     mass_out: FloatArray,
     nonlinear_out: FloatArray,
     gravity_out: FloatArray,
     torque_out: FloatArray,
 ) -> None:
-    """M_a = G^T M G, h_a = G^T (nle + M bias), g_a = G^T g and, ``with_acceleration``, the torque
-    tau_a = M_a ddtheta + h_a (= G^T rnea(q, v, G ddtheta + bias)). M is read from its upper
-    triangle (Pinocchio's CRBA fills only that); M_a is exactly symmetric."""
+    """M_a = G^T M G, h_a = G^T (nle + M bias), ``with_gravity`` g_a = G^T g (else ``gravity_out``
+    and ``gravity`` are not touched) and, ``with_acceleration``, the torque tau_a = M_a ddtheta +
+    h_a (= G^T rnea(q, v, G ddtheta + bias)). M is read from its upper triangle (Pinocchio's CRBA
+    fills only that); M_a is exactly symmetric."""
     nv, na = basis.shape
     mg = np.empty((nv, na))
     for i in range(nv):
@@ -195,12 +198,16 @@ def project_dynamics(
             total += entry * bias[k]
         full[i] = total
     for a in range(na):
-        h, g = 0.0, 0.0
+        h = 0.0
         for i in range(nv):
             h += basis[i, a] * full[i]
-            g += basis[i, a] * gravity[i]
         nonlinear_out[a] = h
-        gravity_out[a] = g
+    if with_gravity:
+        for a in range(na):
+            g = 0.0
+            for i in range(nv):
+                g += basis[i, a] * gravity[i]
+            gravity_out[a] = g
     if with_acceleration:
         for a in range(na):
             total = nonlinear_out[a]

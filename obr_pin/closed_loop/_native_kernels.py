@@ -85,6 +85,7 @@ def _after_mass(
     dtheta: FloatArray,
     ddtheta: FloatArray,
     with_acceleration: bool,
+    with_gravity: bool,
     velocity: FloatArray,
     head: tuple[Any, ...],
     mass_out: FloatArray,
@@ -92,12 +93,13 @@ def _after_mass(
     g_out: FloatArray,
     torque_out: FloatArray,
 ) -> bool:
-    """With M and G at q: v = G dtheta, the velocity terms (RNEA at zero acceleration), the gravity,
-    the projected dynamics."""
+    """With M and G at q: v = G dtheta, the velocity terms (RNEA at zero acceleration), the gravity
+    (``with_gravity``; else ``g_out`` is not touched), the projected dynamics."""
     matvec(head[13], dtheta, velocity)
     native.velocity_terms(handle, q, velocity)
-    native.gravity(handle, q)
-    return dynamics_terms(*head, ddtheta, with_acceleration, mass_out, h_out, g_out, torque_out)  # type: ignore[call-arg]
+    if with_gravity:
+        native.gravity(handle, q)
+    return dynamics_terms(*head, ddtheta, with_acceleration, with_gravity, mass_out, h_out, g_out, torque_out)  # type: ignore[call-arg]
 
 
 @_jit
@@ -117,7 +119,7 @@ def terms(
     """M_a, h_a, g_a (and tau_a with ``with_acceleration``) at q, whose G the buffers hold;
     whether the results are finite."""
     native.crba(handle, q)
-    return _after_mass(handle, q, dtheta, ddtheta, with_acceleration, velocity, head,
+    return _after_mass(handle, q, dtheta, ddtheta, with_acceleration, True, velocity, head,
                        mass_out, h_out, g_out, torque_out)  # fmt: skip
 
 
@@ -128,6 +130,7 @@ def closed_terms(
     dtheta: FloatArray,
     ddtheta: FloatArray,
     with_acceleration: bool,
+    with_gravity: bool,
     velocity: FloatArray,
     head: tuple[Any, ...],
     mass_out: FloatArray,
@@ -135,9 +138,9 @@ def closed_terms(
     g_out: FloatArray,
     torque_out: FloatArray,
 ) -> int:
-    """The loops' closure at q (G formed, ``closed_at`` set) and the dynamics there, from one CRBA:
-    CLOSED, a :func:`closure` status where it did not close (nothing else done, ``closed_at`` NaN),
-    or OVERFLOW. ``closure_arguments``: :attr:`~obr_pin.closed_loop.CompiledClosure.fused_closure`."""
+    """The loops' closure at q (G formed, ``closed_at`` set) and the dynamics there, from one CRBA
+    (g_a only ``with_gravity``): CLOSED, a :func:`closure` status where it did not close (nothing
+    else done, ``closed_at`` NaN), or OVERFLOW. ``closure_arguments``: :attr:`~obr_pin.closed_loop.CompiledClosure.fused_closure`."""
     handle = closure_arguments[0]
     closed_at = closure_arguments[-1]
     native.crba(handle, q)
@@ -146,7 +149,7 @@ def closed_terms(
         closed_at[:] = np.nan
         return status
     closed_at[:] = q
-    if not _after_mass(handle, q, dtheta, ddtheta, with_acceleration, velocity, head,
+    if not _after_mass(handle, q, dtheta, ddtheta, with_acceleration, with_gravity, velocity, head,
                        mass_out, h_out, g_out, torque_out):  # fmt: skip
         return OVERFLOW
     return CLOSED

@@ -358,7 +358,7 @@ class CompiledClosure:
             kernels.matvec(self.basis, dtheta, self.velocity)
             pin.computeAllTerms(self.model, self.data, q, self.velocity)
             self.views.refresh()
-            finite = dynamics_kernels.dynamics_terms(*self._terms_head, acceleration, ddtheta is not None,
+            finite = dynamics_kernels.dynamics_terms(*self._terms_head, acceleration, ddtheta is not None, True,
                                                      result.M, result.h, result.G, torque_out)  # fmt: skip
         # computeAllTerms recomputed the kinematics and Jacobians at the same q: G and the QR stay valid
         if not finite:

@@ -179,8 +179,11 @@ class ComputedTorque(BeliefController):
             self.gravity_at(at[0])  # records the failure once; the last feed-forward is held
             mass, nonlinear, model_gravity, gravity = self._no_mass, self._feed_forward, self._zero, self._zero
         else:
-            mass, nonlinear, model_gravity = terms.M, terms.h, terms.G
-            gravity = model_gravity if self.belief.gravity is None else self.belief.gravity_torque(at[0])
+            mass, nonlinear = terms.M, terms.h
+            if self.belief.gravity is None:  # h holds the model's gravity, the law's own (h - 0 + 0 = h)
+                model_gravity = gravity = self._zero
+            else:  # h's gravity swapped for the identified one
+                model_gravity, gravity = terms.G, self.belief.gravity_torque(at[0])
         command, clipped = np.empty(5), np.empty(5, dtype=bool)
         friction = self.friction if with_friction else None
         anything = computed_torque_command(
