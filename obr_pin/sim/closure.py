@@ -34,6 +34,8 @@ from obr_pin.closed_loop.native import constraints_jacobian
 from obr_pin.closed_loop.native_model import NativeModel
 from obr_pin.errors import InputError
 from obr_pin.sim import _kernels
+from obr_pin.sim._kernels.refresh import REFRESHED
+from obr_pin.sim._kernels.refresh import refresh as refresh_kernel
 
 __all__ = ["CHECK_PERIODS", "REFRESH_PERIODS", "LoopKeeper"]
 
@@ -46,6 +48,7 @@ REFRESH_PERIODS = 100
 CHECK_PERIODS = 50
 _FULL_PROJECTION_ABOVE = 1e-6  # [m] a residual the Newton step cannot be trusted with
 _STATE_TOLERANCE = 1e-10  # [m] what the periodic check closes the state to
+_NEVER = -(10**9)  # the refresh tick of pseudo-inverses not formed yet
 
 
 class LoopKeeper:
@@ -82,6 +85,13 @@ class LoopKeeper:
         # the loop's kinematics for the refreshes and checks: the residual and its Jacobian at a
         # state from one compiled call (the shim's, where the dynamics are the shim's)
         self._closure = CompiledClosure(loop, tolerance=_FULL_PROJECTION_ABOVE, use_native=native is not None)
+        # the pseudo-inverses (refreshed in place: the kernels' argument tuples stay valid), the QR's
+        # work arrays, and the tick of the last refresh (an array: the compiled segments refresh too)
+        rows, passive = loop.residual_size, self._passive.size
+        self._position_pinv = np.zeros((passive, rows))
+        self._velocity_pinv = np.zeros((passive, rows))
+        self._factored, self._tau = np.zeros((rows, passive)), np.zeros(passive)
+        self._refreshed_at = np.zeros(1, dtype=np.int64)
         # views into the constraint data the dynamics call fills (they share its memory: read once)
         front, back, needle = self._data_list
         self._views: tuple[FloatArray, ...] = (
@@ -101,10 +111,8 @@ class LoopKeeper:
 
     def reset(self) -> None:
         """Forget the pseudo-inverses and the figures (a new state follows)."""
-        self._position_pinv: FloatArray | None = None
         self._keep_args: tuple[tuple[object, ...], tuple[object, ...]] | None = None
-        self._velocity_pinv: FloatArray | None = None
-        self._refreshed_at = -(10**9)
+        self._refreshed_at[0] = _NEVER
         # largest residual within a step, before the pull-back [m]; largest |J v| a step left before its
         # projection [m/s, rad/s] (an array: the compiled segment loop updates it too)
         # and the largest residual of the state between periods [m] (checked every CHECK_PERIODS)
@@ -128,20 +136,40 @@ class LoopKeeper:
     def refresh(self, q: FloatArray, tick: int) -> None:
         """Recompute both pseudo-inverses at the closed ``q``: the position one at ``q``, the velocity
         one from the constraint Jacobian of the last dynamics call (at ``q`` from ``begin_period``;
-        within a step of it after a check's or a projection's correction)."""
+        within a step of it after a check's or a projection's correction). With the shim, one
+        compiled call (:func:`obr_pin.sim._kernels.refresh.refresh`, the segments' own); a state it
+        cannot take goes through the per-call route, which raises the typed error.
+
+        Raises:
+            InputError: q not finite.
+            SingularityError: a passive constraint block loses rank at q.
+        """
+        if self.native is not None:
+            status = refresh_kernel(self.native.handle, q, *self._refresh_arguments())  # type: ignore[call-arg]
+            if status == REFRESHED:
+                self._refreshed_at[0] = tick
+                return
         self._closure.polish(np.array(q), max_steps=0)  # the residual Jacobian at q (SingularityError)
         jacobian = self._closure.constraint_jacobian
-        self._position_pinv = full_column_rank_pinv(jacobian[:, self._passive], self.loop.singular_tolerance)
+        self._position_pinv[:] = full_column_rank_pinv(jacobian[:, self._passive], self.loop.singular_tolerance)
         local = self.constraint_jacobian()
-        self._velocity_pinv = full_column_rank_pinv(local[:, self._passive], self.loop.singular_tolerance)
-        self._refreshed_at = tick
-        self._keep_args = None  # the kernel's argument tuples hold the pseudo-inverses: rebuild them
+        self._velocity_pinv[:] = full_column_rank_pinv(local[:, self._passive], self.loop.singular_tolerance)
+        self._refreshed_at[0] = tick
+
+    def _refresh_arguments(self) -> tuple[object, ...]:
+        """The refresh kernel's arguments after the shim handle and q (native shim only)."""
+        assert self.native is not None
+        return (
+            self._closure.fused_closure, self._closure.constraint_jacobian, self._passive,
+            self.loop.singular_tolerance, self._factored, self._tau, self._position_pinv,
+            self.native.constraint_jacobian, self._velocity_pinv,
+        )  # fmt: skip
 
     def refresh_due(self) -> int | None:
         """The tick from which a period refreshes the pseudo-inverses first (None: the next does)."""
-        if self._position_pinv is None:
+        if self._refreshed_at[0] == _NEVER:
             return None
-        return self._refreshed_at + REFRESH_PERIODS
+        return int(self._refreshed_at[0]) + REFRESH_PERIODS
 
     def refresh_needed(self, tick: int) -> bool:
         """Whether a period starting at ``tick`` refreshes the pseudo-inverses first."""
@@ -150,13 +178,15 @@ class LoopKeeper:
 
     def segment_arguments(self) -> tuple[object, ...] | None:
         """The keeper's arrays for :func:`obr_pin.sim._kernels.segment.run_segment` (its ``keep``
-        tuple), or None without the native shim or before the first refresh."""
-        if self.native is None or self._position_pinv is None or self._velocity_pinv is None:
+        tuple: the pull-back's, the check's, then the refresh's: its kernel's arguments after q, the
+        last refresh tick (1,) and REFRESH_PERIODS), or None without the native shim."""
+        if self.native is None:
             return None
         return (
             *self._views, self._residual, self._position_pinv, self._passive, self.native.constraint_jacobian,
             self._velocity_pinv, self._velocity_error, _FULL_PROJECTION_ABOVE, self._sizes, self.figures,
             *self._closure.residual_arguments, _STATE_TOLERANCE,
+            (self._refresh_arguments(), self._refreshed_at, REFRESH_PERIODS),
         )  # fmt: skip
 
     def constraint_jacobian(self) -> FloatArray:
@@ -183,9 +213,8 @@ class LoopKeeper:
             if the state diverged, and whether a full projection replaced the Newton step (the
             caller's cached forces are then stale).
         """
-        if self._position_pinv is None:  # a caller that did not refresh before the period
+        if self._refreshed_at[0] == _NEVER:  # a caller that did not refresh before the period
             self.refresh(q, tick)
-        assert self._position_pinv is not None and self._velocity_pinv is not None
         if self._keep_args is None or self._keep_args[0][8] is not q or self._keep_args[1][1] is not v:
             self._keep_args = (
                 (*self._views, self._residual, self._position_pinv, self._passive, q),
@@ -226,7 +255,6 @@ class LoopKeeper:
             if size <= _STATE_TOLERANCE:
                 return q, changed
             self.refresh(q, tick)
-            assert self._position_pinv is not None
             _kernels.pull_step(residual, self._position_pinv, self._passive, self._step)
             q = pin.integrate(self._model, q, self._step)
             changed = True

@@ -15,8 +15,8 @@ A run takes the fast path when the native shim is available (``Mechanics.native`
 offers a compiled law that is its own ``update``'s (:func:`compiled_law_of`), the reference is a
 table (:class:`~obr_pin.experiment.protocol.ReferenceTable`,
 :class:`~obr_pin.experiment.protocol.HeldReference`) and the encoders are noise-free. The loop
-check (every :data:`~obr_pin.sim.closure.CHECK_PERIODS`) runs in the kernel; the pseudo-inverses'
-refresh (every :data:`~obr_pin.sim.closure.REFRESH_PERIODS`) between two segments. Fault onsets,
+check (every :data:`~obr_pin.sim.closure.CHECK_PERIODS`) and the pseudo-inverses' refresh (every
+:data:`~obr_pin.sim.closure.REFRESH_PERIODS`) run in the kernel. Fault onsets,
 motion-capture samples and the periods of active encoder faults and torque spikes run in the
 Python loop. ``OBR_PIN_NATIVE=0`` turns the shim, and with it this path, off.
 """
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from obr_pin.errors import InputError, ObrPinError
+from obr_pin.errors import InputError
 from obr_pin.experiment.compiled_law import LAW_CT, LAW_SHAPES, CompiledLaw
 from obr_pin.experiment.protocol import HeldReference, ReferenceTable
 from obr_pin.sim._kernels.segment import run_segment
@@ -109,9 +109,9 @@ class Segments:
 
     def advance(self, k: int, limit: int) -> tuple[int, bool]:
         """Run periods from ``k`` (at most to ``limit``, exclusive, and the run's end) compiled, the
-        keeper's refresh before them where due (as ``Mechanics.advance`` does it). Returns the first
-        period not run and whether the Python loop must run it (an event, a fault, a capture, a
-        refresh that raised; always where no period ran)."""
+        keeper's refreshes among them where due (as ``Mechanics.advance`` does them). Returns the
+        first period not run and whether the Python loop must run it (an event, a fault, a capture, a
+        refresh that fails; always where no period ran)."""
         run, mechanics = self._run, self._mechanics
         if run.schedule.active or mechanics.crash is not None:
             return k, True
@@ -125,14 +125,6 @@ class Segments:
                 stop, python = capture, True
         if stop <= k:
             return k, True
-        try:
-            mechanics.begin_period()  # the refresh, if due, at the state
-        except ObrPinError:
-            return k, True  # the Python loop's period raises it where it always has (after the command)
-        tick = mechanics.tick  # at the start of period k
-        due = self._keeper.refresh_due()
-        assert due is not None and due > tick  # begin_period refreshed
-        stop = min(stop, k + due - tick)  # before the period that refreshes again
         reached = self._run_segment(k, stop)
         return reached, python or reached < stop  # below stop: the kernel left that period to Python
 
@@ -151,7 +143,7 @@ class Segments:
             pending, run.previous_limited, float(plant.control_period),
         )  # fmt: skip
         mech, keep = mechanics.segment_arguments(), keeper.segment_arguments()
-        assert mech is not None and keep is not None  # for_run checked the shim, begin_period refreshed
+        assert mech is not None and keep is not None  # for_run checked the shim
         if law.load is not None:
             law.load()
         compiled, progress = law.arguments, self._reached

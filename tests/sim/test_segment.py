@@ -288,7 +288,8 @@ def test_a_malformed_compiled_law_is_a_typed_error() -> None:
 
 def test_an_interrupt_as_a_segment_returns_keeps_the_books(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Ctrl-C is delivered between bytecodes, so right after the compiled call returns: the run's
-    periods, the clock and the saved partial record follow what the kernel completed."""
+    periods, the clock and the saved partial record follow what the kernel completed (here the
+    third segment's return, the checkpoints splitting the run into four)."""
     import obr_pin.sim.segment as segment
 
     kernel, calls = segment.run_segment, [0]
@@ -304,7 +305,7 @@ def test_an_interrupt_as_a_segment_returns_keeps_the_books(tmp_path, monkeypatch
     plant = Plant(as_built(seed=0))
     target = tmp_path / "run.npz"
     with pytest.raises(KeyboardInterrupt):
-        plant.run(_pd(plant), _sines(1.0), 1.0, save_to=target, progress=False)
+        plant.run(_pd(plant), _sines(1.0), 1.0, save_to=target, checkpoint_every=0.25, progress=False)
     theta_after = plant.theta
     partial = Recording.load(target)
     assert 0 < partial.samples < 1000

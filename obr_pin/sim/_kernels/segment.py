@@ -11,9 +11,9 @@ law declines (a clipping onset, a state off the fused dynamics' path), a non-fin
 residual the pull-back cannot absorb, a state the check must close, a passive joint at its stop.
 That period is undone (every state it changed is restored from a copy taken at its start) and run
 again by the Python loop, which then records its events, raises its errors or ends the run,
-identically. The caller (:mod:`obr_pin.sim.segment`) keeps out of a segment the periods only
-Python does (fault onsets, motion capture, encoder noise, active faults) and refreshes the loop
-keeper's pseudo-inverses between segments.
+identically. The loop keeper's refresh of its pseudo-inverses (every ``REFRESH_PERIODS``) runs in
+the kernel too. The caller (:mod:`obr_pin.sim.segment`) keeps out of a segment the periods only
+Python does (fault onsets, motion capture, encoder noise, active faults).
 
 numba caches a kernel keyed on its own file only; :func:`run_segment` calls the kernels of
 :mod:`~obr_pin.sim._kernels.mechanics`, :mod:`~obr_pin.sim._kernels.closure`,
@@ -35,6 +35,7 @@ from obr_pin.sim._kernels._jit import jit as _jit
 from obr_pin.sim._kernels.closure import keep_closed
 from obr_pin.sim._kernels.daq import amplify, limiting_began, record_state, sense
 from obr_pin.sim._kernels.mechanics import begin_step, end_step, stops, tendons, within
+from obr_pin.sim._kernels.refresh import REFRESHED, refresh
 
 __all__ = ["needle_tip", "run_segment"]
 
@@ -61,7 +62,7 @@ def _substep(mech: Any, keep: Any) -> bool:
      axes, stop_table, work_links, work_motors, energy, q_next, joint_torque, end_stop, end_contact, ddq, start,
      _, _, _) = mech  # fmt: skip
     (a_rotation, a_error, b_rotation, b_error, weld_error, residual, position_pinv, passive, jacobian, velocity_pinv,
-     velocity_error, limit, sizes, figures, _, _, _, _, _, _, _, _, _, _, _) = keep  # fmt: skip
+     velocity_error, limit, sizes, figures, _, _, _, _, _, _, _, _, _, _, _, _) = keep  # fmt: skip
     if start[0] == 0.0:  # the forces and accelerations at the state are not known yet
         loss = tendons(q, v, motor_angle, motor_speed, axes, drive, joint_torque, tendon)
         start[1] = loss + stops(q, v, axes, stop_table, joint_torque, stop_torque, contact)
@@ -125,7 +126,7 @@ def run_segment(
 ) -> int:  # fmt: skip
     """Periods ``first .. stop - 1`` (see the module docstring), the first starting at the
     mechanics' ``tick``, with the loop check after every period that ends on a multiple of
-    ``check_every`` ticks; returns the first period not run (``stop``, or the period the Python loop
+    ``check_every`` ticks and the keeper's refresh before every period it is due; returns the first period not run (``stop``, or the period the Python loop
     must take, left as it found it: also one whose check finds the state's residual above its
     tolerance, which the Python loop closes).
 
@@ -142,7 +143,11 @@ def run_segment(
             passive indices; velocities, with the shim's constraint Jacobian), J v, the full
             projection's threshold, the step's sizes, the figures (step excursion, velocity error,
             drift), then the check's: the loop closure's shim handle, placements, layout (six arrays),
-            residual buffer, and the state tolerance.
+            residual buffer, and the state tolerance; last the refresh's (its kernel's arguments after
+            q, the tick of the last refresh (1,) int64, the periods between refreshes): a period
+            starting that many ticks after the last refresh refreshes first, at the state (the
+            dynamics call there, then :func:`~obr_pin.sim._kernels.refresh.refresh`), as
+            ``Mechanics.begin_period`` does; a refresh that fails leaves the period to Python.
         tip: the shim's placements, the tip frame's parent joint and placement, the tip interval.
         channels: the run's t, counts, reference (angles, rates, accelerations: NaN where the table
             has none), command, applied, limited, theta, dtheta, motor angle and speed, tendon,
@@ -155,9 +160,10 @@ def run_segment(
     (encoder_zero, counts_per_rad, theta_at_zero, resolution, constant, continuous, peak, budget, thermal, derated,
      pending, previous_limited, period) = daq  # fmt: skip
     (handle, q, v, link, motor_angle, motor_speed, tendon, stop_torque, contact, torque, _, substeps, _, _, axes,
-     _, _, _, energy, _, _, _, _, _, start, passive_index, passive_low, passive_high) = mech  # fmt: skip
+     _, _, _, energy, _, joint_torque, _, _, _, start, passive_index, passive_low, passive_high) = mech  # fmt: skip
     (_, _, _, _, _, _, _, _, _, _, _, _, _, figures, closure, closure_placements, kinds, joints1, joints2, place1,
-     place2, rows, residual, closed_at, tolerance) = keep  # fmt: skip
+     place2, rows, residual, closed_at, tolerance, refreshing) = keep  # fmt: skip
+    refresh_arguments, refreshed_at, refresh_every = refreshing
     placements, parent, frame, tip_every = tip
     (t, counts_out, reference, reference_rate, reference_acceleration, command_out, applied_out, limited_out,
      theta_out, dtheta_out, motor_out, speed_out, tendon_out, stop_out, tip_t, tip_out) = channels  # fmt: skip
@@ -170,6 +176,12 @@ def run_segment(
     counts = np.empty(5, dtype=np.int64)
     theta, command = np.empty(5), np.empty(5)
     for k in range(first, stop):
+        now = tick + k - first
+        if now >= refreshed_at[0] + refresh_every:  # Mechanics.begin_period: the keeper's refresh at the state
+            constraint_dynamics(handle, q, v, joint_torque)
+            if refresh(handle, q, *refresh_arguments) != REFRESHED:
+                return k  # the Python loop's period raises the typed error
+            refreshed_at[0] = now
         _save(state, backup)
         sense(motor_angle, encoder_zero, counts_per_rad, theta_at_zero, resolution, counts, theta, counts_out[k])
         ok = law_tick(law, theta, reference[k], reference_rate[k], reference_acceleration[k], command)
@@ -194,7 +206,7 @@ def run_segment(
                     ok = False
                     break
             ok = ok and within(q, passive_index, passive_low, passive_high)
-            if ok and (tick + k - first + 1) % check_every == 0:  # LoopKeeper.check's measurement
+            if ok and (now + 1) % check_every == 0:  # LoopKeeper.check's measurement
                 forward_kinematics(closure, q)
                 closed_at[:] = np.nan  # the closure's placements are no longer those of its G
                 size = loop_residual(closure_placements, kinds, joints1, joints2, place1, place2, rows, residual)
