@@ -9,8 +9,8 @@ the believed model at the measured state every period, the robot's one-call dyna
 started at rest on the reference's first row.
 
 Prints, per controller, the per-period cost of an instrumented run broken down (the compiled
-segments of :mod:`obr_pin.sim.segment`, the loop keeper's refreshes between them, the periods the
-Python loop runs and the loop itself), then the best of ``--repeat`` clean runs as a time per
+segments of :mod:`obr_pin.sim.segment`, the loop keeper's refreshes and checks among them; the periods
+the Python loop runs, the loop itself and the run's set-up), then the best of ``--repeat`` clean runs as a time per
 period and as a multiple of one ``pin.constraintDynamics`` call on the plant's links timed in the
 same process right after each run (wall and CPU time: on a shared machine the CPU ratio holds up
 better), and the lines ``real-time factor: <N>x`` (PD) and ``real-time factor (computed torque):
@@ -113,11 +113,9 @@ def constraint_dynamics_us(plant: Plant, passes: int = 3) -> tuple[float, float]
 def breakdown(kind: str, seconds: float, substeps: int) -> tuple[dict[str, float], float, int, int]:
     """Per-part times [s] of one instrumented run, its wall time, its periods and how many of them
     ran compiled. Timed: the segment kernel (``obr_pin.sim.segment.run_segment``, looked up at each
-    call) and the keeper's refreshes (``plant.mechanics.begin_period``, an instance attribute that
-    shadows the method: the segments call it before each); the rest is the Python loop's periods
-    and the loop itself."""
+    call); the rest is the Python loop's periods, the loop itself and the run's set-up."""
     plant = Plant(as_built(seed=0), substeps=substeps)
-    costs = {"compiled segments (run_segment)": 0.0, "loop keeper's refreshes (begin_period)": 0.0}
+    costs = {"compiled segments (run_segment)": 0.0}
 
     def timed(name: str, method: Callable[..., Any]) -> Callable[..., Any]:
         def wrapper(*arguments: Any) -> Any:
@@ -130,7 +128,6 @@ def breakdown(kind: str, seconds: float, substeps: int) -> tuple[dict[str, float
 
     kernel = segment.run_segment
     segment.run_segment = timed("compiled segments (run_segment)", kernel)  # type: ignore[assignment]
-    plant.mechanics.begin_period = timed("loop keeper's refreshes (begin_period)", plant.mechanics.begin_period)  # type: ignore[method-assign]
     try:
         elapsed, _, plant, truth = run(kind, seconds, substeps, plant)
     finally:

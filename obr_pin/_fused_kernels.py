@@ -173,7 +173,7 @@ def state_terms(
     status = native_kernels.closed_terms(
         q, closure, dtheta, ddtheta, with_acceleration, with_gravity, terms[1], terms[0], mass_out, h_out, g_out,
         torque_out,
-    )
+    )  # fmt: skip
     return status == kernels.CLOSED and _passive_within(q, check_limits, *passive)
 
 
@@ -199,8 +199,8 @@ def dynamics_batch(
     no_acceleration, torque = terms[2], terms[3]
     for i in range(start, thetas.shape[0]):
         if not state_terms(
-            thetas[i], dthetas[i], no_acceleration, False, True, check_limits, neutral, q, seed_head, seed_tail, closure,
-            passive, terms, mass_out[i], h_out[i], g_out[i], torque,
+            thetas[i], dthetas[i], no_acceleration, False, True, check_limits, neutral, q, seed_head, seed_tail,
+            closure, passive, terms, mass_out[i], h_out[i], g_out[i], torque,
         ):  # fmt: skip
             return i
     return thetas.shape[0]

@@ -77,8 +77,8 @@ class RobotDynamics:
         if bound is None:
             return False
         done = fused_kernels.state_terms(  # type: ignore[call-arg]
-            theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None, True, checked,
-            *bound, out.M, out.h, out.G, torque,
+            theta, velocity, self._zero if acceleration is None else acceleration, acceleration is not None, True,
+            checked, *bound, out.M, out.h, out.G, torque,
         )  # fmt: skip
         return bool(done)  # (the completion's frame buffers are untouched: no bookkeeping there)
 

@@ -140,7 +140,8 @@ def closed_terms(
 ) -> int:
     """The loops' closure at q (G formed, ``closed_at`` set) and the dynamics there, from one CRBA
     (g_a only ``with_gravity``): CLOSED, a :func:`closure` status where it did not close (nothing
-    else done, ``closed_at`` NaN), or OVERFLOW. ``closure_arguments``: :attr:`~obr_pin.closed_loop.CompiledClosure.fused_closure`."""
+    else done, ``closed_at`` NaN), or OVERFLOW. ``closure_arguments``:
+    :attr:`~obr_pin.closed_loop.CompiledClosure.fused_closure`."""
     handle = closure_arguments[0]
     closed_at = closure_arguments[-1]
     native.crba(handle, q)

@@ -145,7 +145,7 @@ class LoopKeeper:
             SingularityError: a passive constraint block loses rank at q.
         """
         if self.native is not None:
-            status = refresh_kernel(self.native.handle, q, *self._refresh_arguments())  # type: ignore[call-arg]
+            status = refresh_kernel(self.native.handle, q, *self._refresh_arguments())  # type: ignore[arg-type]
             if status == REFRESHED:
                 self._refreshed_at[0] = tick
                 return

@@ -126,9 +126,9 @@ def run_segment(
 ) -> int:  # fmt: skip
     """Periods ``first .. stop - 1`` (see the module docstring), the first starting at the
     mechanics' ``tick``, with the loop check after every period that ends on a multiple of
-    ``check_every`` ticks and the keeper's refresh before every period it is due; returns the first period not run (``stop``, or the period the Python loop
-    must take, left as it found it: also one whose check finds the state's residual above its
-    tolerance, which the Python loop closes).
+    ``check_every`` ticks and the keeper's refresh before each period it is due; returns the first
+    period not run (``stop``, or the period the Python loop must take, left as it found it: also
+    one whose check finds the state's residual above its tolerance, which the Python loop closes).
 
     Argument tuples (the arrays of the plant's objects, edited in place):
         daq: encoder zero, counts per rad, the conversion's theta at zero and resolution, the
