@@ -109,33 +109,72 @@ def householder_qr(a: FloatArray, tau: FloatArray) -> float:
 
 @_jit
 def qr_apply_transpose(factored: FloatArray, tau: FloatArray, b: FloatArray) -> None:
-    """b (m, k) <- Q^T b, Q from :func:`householder_qr`."""
+    """b (m, k) <- Q^T b, Q from :func:`householder_qr`. With several right-hand sides the loops
+    run along b's rows (C-ordered: the k columns at once); each entry sees the same operations in
+    the same order as in the column-by-column form used for one (``tests/test_linalg.py`` compares
+    them bit for bit)."""
     m, n = factored.shape
     k = b.shape[1]
+    if k > 1:
+        dots = np.empty(k)
+        for j in range(n):
+            if tau[j] != 0.0:
+                _reflect_rows(factored, j, tau[j], b, dots)
+        return
     for j in range(n):
         if tau[j] == 0.0:
             continue
+        dot = b[j, 0]
+        for i in range(j + 1, m):
+            dot += factored[i, j] * b[i, 0]
+        dot *= tau[j]
+        b[j, 0] -= dot
+        for i in range(j + 1, m):
+            b[i, 0] -= dot * factored[i, j]
+
+
+@_jit
+def _reflect_rows(factored: FloatArray, j: int, scale: float, b: FloatArray, dots: FloatArray) -> None:
+    """b <- (I - scale v v^T) b for the reflector v = (1, factored[j+1:, j]) on rows j.. of b (m, k),
+    row by row (``dots`` (k,) work): per column dot = b[j] + sum_i v_i b[i] in row order, then
+    b[j] -= scale dot, b[i] -= scale dot v_i."""
+    m, k = b.shape
+    for c in range(k):
+        dots[c] = b[j, c]
+    for i in range(j + 1, m):
+        v = factored[i, j]
         for c in range(k):
-            dot = b[j, c]
-            for i in range(j + 1, m):
-                dot += factored[i, j] * b[i, c]
-            dot *= tau[j]
-            b[j, c] -= dot
-            for i in range(j + 1, m):
-                b[i, c] -= dot * factored[i, j]
+            dots[c] += v * b[i, c]
+    for c in range(k):
+        dots[c] *= scale
+        b[j, c] -= dots[c]
+    for i in range(j + 1, m):
+        v = factored[i, j]
+        for c in range(k):
+            b[i, c] -= dots[c] * v
 
 
 @_jit
 def back_substitute(factored: FloatArray, b: FloatArray) -> None:
-    """b[:n] (n, k) <- R^-1 b[:n], R the upper triangle of ``factored`` (m, n)."""
+    """b[:n] (n, k) <- R^-1 b[:n], R the upper triangle of ``factored`` (m, n); with several
+    right-hand sides row by row, each entry's subtractions in the column form's order."""
     n = factored.shape[1]
     k = b.shape[1]
-    for c in range(k):
+    if k > 1:
         for i in range(n - 1, -1, -1):
-            total = b[i, c]
             for p in range(i + 1, n):
-                total -= factored[i, p] * b[p, c]
-            b[i, c] = total / factored[i, i]
+                r = factored[i, p]
+                for c in range(k):
+                    b[i, c] -= r * b[p, c]
+            diagonal = factored[i, i]
+            for c in range(k):
+                b[i, c] = b[i, c] / diagonal
+        return
+    for i in range(n - 1, -1, -1):
+        total = b[i, 0]
+        for p in range(i + 1, n):
+            total -= factored[i, p] * b[p, 0]
+        b[i, 0] = total / factored[i, i]
 
 
 @_jit
