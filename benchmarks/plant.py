@@ -17,14 +17,24 @@ better), and the lines ``real-time factor: <N>x`` (PD) and ``real-time factor (c
 <N>x`` (wall time). Aims (issue 11): >= 50x under the PD, >= 25x under computed torque, on an idle
 core.
 
-Run:  python benchmarks/plant.py [--seconds 10] [--repeat 3] [--substeps 1] [--quick]
+By default the benchmark runs once per core it may use, each time in a child process pinned to that
+core, and reports the factors of the idle core, the one whose stand-alone constraintDynamics call ran
+fastest, with the other cores' on a line each (on this 2-core virtual machine one core runs 5-80 %
+slower at times: it shares a physical core with a busy neighbour, or takes the interrupts).
+``--cpu N`` runs on core N only, ``--quick`` in this process.
+
+Run:  python benchmarks/plant.py [--seconds 10] [--repeat 3] [--substeps 1] [--cpu N] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -137,8 +147,9 @@ def breakdown(kind: str, seconds: float, substeps: int) -> tuple[dict[str, float
     return costs, elapsed, periods, int(truth.facts["compiled_periods"])
 
 
-def measure(kind: str, seconds: float, repeat: int, substeps: int) -> float:
-    """Print the breakdown and the clean runs of ``kind``; returns the best wall time per period [us]."""
+def measure(kind: str, seconds: float, repeat: int, substeps: int) -> tuple[float, float]:
+    """Print the breakdown and the clean runs of ``kind``; returns the best wall time per period and
+    of one stand-alone ``pin.constraintDynamics`` call [us]."""
     run(kind, 0.05, substeps)  # warm-up: numba loads its compiled kernels on first use
     costs, elapsed, periods, compiled = breakdown(kind, min(seconds, 3.0), substeps)
     print(f"{kind}: per-period cost, instrumented run of {periods} periods ({compiled} compiled), {substeps} step(s)")
@@ -168,7 +179,63 @@ def measure(kind: str, seconds: float, repeat: int, substeps: int) -> float:
           f"step, before the pull-back: {truth.facts['step_excursion_max_m']:.2e} m")  # fmt: skip
     if truth.crash is not None:
         print(f"  the run crashed: {truth.crash}")
-    return period_us
+    return period_us, call_us
+
+
+def on_this_core(seconds: float, repeat: int, substeps: int) -> None:
+    """Both controllers in this process; prints their figures and the real-time factors."""
+    # one BLAS thread throughout: building a controller (its stability check) otherwise leaves BLAS
+    # threads spinning on the second core into the timed run
+    with threadpool_limits(1):
+        figures = {kind: measure(kind, seconds, repeat, substeps) for kind in CONTROLLERS}
+    best = {kind: period for kind, (period, _) in figures.items()}
+    protocol = 5 * 100 * 60.0  # thesis ch. V: 100 frequencies x 60 s, per axis
+    minutes = protocol * best["PD"] * 1e-3 / 60
+    print(f"the thesis identification protocol (5 axes x 100 x 60 s) under the PD: {minutes:.0f} min at this speed")
+    print(f"{REFERENCE} {min(call for _, call in figures.values()):.2f} us")
+    print(f"real-time factor: {1e3 / best['PD']:.1f}x")
+    print(f"real-time factor (computed torque): {1e3 / best['computed torque']:.1f}x")
+
+
+REFERENCE = "one pin.constraintDynamics call on this core, best:"
+FACTORS = ("real-time factor:", "real-time factor (computed torque):")
+
+
+def figures_of(output: str) -> dict[str, float]:
+    """The reference call [us] and the real-time factors from a child's output, by their labels."""
+    figures = {}
+    for line in output.splitlines():
+        if line.startswith(REFERENCE):
+            figures[REFERENCE] = float(line.split()[-2])  # "... best: 10.23 us"
+        elif line.startswith(FACTORS):
+            label, value = line.rsplit(" ", 1)  # "real-time factor: 55.2x"
+            figures[label] = float(value.rstrip("x"))
+    return figures
+
+
+def on_each_core(arguments: list[str], cores: list[int]) -> None:
+    """The benchmark once per core, each in a child process pinned to it; then the factors on the
+    idle core: the one whose stand-alone constraintDynamics call ran fastest (a core that shares its
+    physical core with a busy neighbour, or takes the machine's interrupts, runs everything slower)."""
+    found: dict[int, dict[str, float]] = {}
+    for core in cores:
+        print(f"== core {core}", flush=True)
+        command = [sys.executable, str(Path(__file__).resolve()), "--cpu", str(core), *arguments]
+        child = subprocess.run(command, capture_output=True, text=True, check=False)
+        sys.stdout.write(child.stdout)
+        if child.returncode != 0:
+            sys.stderr.write(child.stderr)
+            raise SystemExit(f"the benchmark on core {core} failed (exit {child.returncode})")
+        found[core] = figures_of(child.stdout)
+    idle = min(found, key=lambda core: found[core][REFERENCE])
+    others = ", ".join(f"core {c}: {found[c][REFERENCE]:.2f} us" for c in cores if c != idle)
+    print(f"== the idle core: {idle} (one constraintDynamics call {found[idle][REFERENCE]:.2f} us; {others})")
+    for core in cores:
+        if core != idle:
+            pd, ct = (found[core][label] for label in FACTORS)
+            print(f"on core {core}: {pd:.1f}x under the PD, {ct:.1f}x under computed torque")
+    for label in FACTORS:
+        print(f"{label} {found[idle][label]:.1f}x")
 
 
 def main() -> None:
@@ -176,19 +243,21 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="robot time to simulate [s]")
     parser.add_argument("--substeps", type=int, default=1, help="integration steps per 1 ms period")
     parser.add_argument("--repeat", type=int, default=3, help="clean runs; the best is reported")
-    parser.add_argument("--quick", action="store_true", help="0.2 s, once (a smoke test, not a measurement)")
+    parser.add_argument("--quick", action="store_true", help="0.2 s, once, in this process (a smoke test)")
+    parser.add_argument("--cpu", type=int, default=None, help="run on this core only, in this process")
     args = parser.parse_args()
-    seconds = 0.2 if args.quick else args.seconds
-    repeat = 1 if args.quick else max(1, args.repeat)
-    # one BLAS thread throughout: building a controller (its stability check) otherwise leaves BLAS
-    # threads spinning on the second core into the timed run
-    with threadpool_limits(1):
-        best = {kind: measure(kind, seconds, repeat, args.substeps) for kind in CONTROLLERS}
-    protocol = 5 * 100 * 60.0  # thesis ch. V: 100 frequencies x 60 s, per axis
-    minutes = protocol * best["PD"] * 1e-3 / 60
-    print(f"the thesis identification protocol (5 axes x 100 x 60 s) under the PD: {minutes:.0f} min at this speed")
-    print(f"real-time factor: {1e3 / best['PD']:.1f}x")
-    print(f"real-time factor (computed torque): {1e3 / best['computed torque']:.1f}x")
+    cores = sorted(os.sched_getaffinity(0))
+    if args.cpu is not None:
+        if args.cpu not in cores:
+            parser.error(f"--cpu {args.cpu}: this process may run on cores {cores}")
+        os.sched_setaffinity(0, {args.cpu})
+    if args.quick or args.cpu is not None or len(cores) == 1:
+        seconds = 0.2 if args.quick else args.seconds
+        on_this_core(seconds, 1 if args.quick else max(1, args.repeat), args.substeps)
+        return
+    on_each_core(
+        ["--seconds", str(args.seconds), "--repeat", str(args.repeat), "--substeps", str(args.substeps)], cores
+    )
 
 
 if __name__ == "__main__":
