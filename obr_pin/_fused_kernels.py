@@ -34,7 +34,7 @@ from obr_pin.closed_loop import _native_kernels as native_kernels
 from obr_pin.closed_loop import native
 from obr_pin.limits import first_range_violation
 
-__all__ = ["close_fast", "complete_fast", "dynamics_batch", "state_terms"]
+__all__ = ["close_fast", "complete_fast", "dynamics_batch", "place_fast", "state_terms"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -103,6 +103,37 @@ def close_fast(
 
 
 @_jit
+def place_fast(
+    theta: FloatArray,
+    check_limits: bool,
+    neutral: FloatArray,
+    q: FloatArray,
+    seed_head: tuple[Any, ...],
+    seed_tail: tuple[Any, ...],
+    handle: int,
+    closed_at: FloatArray,
+    tolerance: float,
+    after_head: tuple[Any, ...],
+    after_limits: tuple[Any, ...],
+    after_frames: tuple[Any, ...],
+) -> bool:
+    """The closed q at ``theta`` into ``q`` with the reported frames placed, on the usual path of
+    ``Completion.close`` without G: the seed, ``forwardKinematics`` on the shim's model (``handle``,
+    the compiled closure's; its ``closed_at`` is set to NaN: G is not formed) and
+    :func:`obr_pin._completion_kernels.after_forward` finding the loops closed to ``tolerance`` and
+    the passive joints within range. False where the caller's Python path must decide.
+    ``after_*``: after_forward's arguments before q, between q and ``check_limits``, after it.
+    (:func:`complete_fast` without its closure tuple: a call from Python unboxes every array it
+    is passed, so fewer arguments make a cheaper call.)"""
+    closed_at[:] = np.nan
+    if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
+        return False
+    native.forward_kinematics(handle, q)
+    largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
+    return largest <= tolerance and code == 0
+
+
+@_jit
 def complete_fast(
     theta: FloatArray,
     check_limits: bool,
@@ -115,31 +146,22 @@ def complete_fast(
     after_head: tuple[Any, ...],
     after_limits: tuple[Any, ...],
     after_frames: tuple[Any, ...],
-    with_basis: bool,
 ) -> bool:
-    """The closed q at ``theta`` into ``q`` with the reported frames placed, on the usual path of
-    ``Completion.close``: the seed, ``forwardKinematics`` on the shim's model (with ``with_basis``
-    ``computeJointJacobians``, whose Jacobian then serves the closure kernel that forms G: the
-    needle Jacobian's completion), and :func:`obr_pin._completion_kernels.after_forward` finding the
-    loops closed to ``tolerance`` and the passive joints within range. False where the caller's
-    Python path must decide. ``after_*``: after_forward's arguments before q, between q and
-    ``check_limits``, after it; ``closure``: as :func:`close_fast`'s."""
+    """:func:`place_fast` with G formed: ``computeJointJacobians`` instead of
+    ``forwardKinematics``, whose Jacobian then serves the closure kernel that forms G (the needle
+    Jacobian's completion). ``closure``: as :func:`close_fast`'s."""
     handle, closed_at = closure[0], closure[-1]
     closed_at[:] = np.nan
     if not _seeded(theta, check_limits, neutral, q, seed_head, seed_tail):
         return False
-    if with_basis:
-        native.joint_jacobians(handle, q)
-    else:
-        native.forward_kinematics(handle, q)
+    native.joint_jacobians(handle, q)
     largest, code, _ = ck.after_forward(*after_head, q, *after_limits, check_limits, *after_frames)  # type: ignore[call-arg]
     if not (largest <= tolerance and code == 0):
         return False
-    if with_basis:
-        status, _, _ = kernels.closure(*closure[1:-1])
-        if status != kernels.CLOSED:
-            return False
-        closed_at[:] = q
+    status, _, _ = kernels.closure(*closure[1:-1])
+    if status != kernels.CLOSED:
+        return False
+    closed_at[:] = q
     return True
 
 

@@ -299,10 +299,16 @@ class Completion:
         f = self.fused
         assert f is not None
         q = self._neutral.copy()
-        done = fused.complete_fast(
-            theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure, CLOSURE_TOLERANCE,
-            f.after_head, f.after_limits, f.after_frames, with_basis,
-        )  # fmt: skip
+        if with_basis:
+            done = fused.complete_fast(
+                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure, CLOSURE_TOLERANCE,
+                f.after_head, f.after_limits, f.after_frames,
+            )  # fmt: skip
+        else:
+            done = fused.place_fast(
+                theta, check_limits, f.neutral, q, f.seed_head, f.seed_tail, f.closure[0], f.closure[-1],
+                CLOSURE_TOLERANCE, f.after_head, f.after_limits, f.after_frames,
+            )  # fmt: skip
         if not done:
             self._placed_at[:] = np.nan
             return None
