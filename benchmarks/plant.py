@@ -19,7 +19,7 @@ core.
 
 By default the benchmark runs once per core it may use, each time in a child process pinned to that
 core, and reports the factors of the idle core, the one whose stand-alone constraintDynamics call ran
-fastest, with the other cores' on a line each (on this 2-core virtual machine one core runs 5-80 %
+fastest, with the other cores' on a line each (on this 2-core virtual machine one core runs much
 slower at times: it shares a physical core with a busy neighbour, or takes the interrupts).
 ``--cpu N`` runs on core N only, ``--quick`` in this process.
 
