@@ -317,3 +317,23 @@ def test_an_interrupt_as_a_segment_returns_keeps_the_books(tmp_path, monkeypatch
     np.testing.assert_array_equal(partial.command, recording.command[: partial.samples])
     assert full.last_truth is not None  # the mechanics stopped where the books say (the next row's state)
     np.testing.assert_array_equal(theta_after, full.last_truth.theta[partial.samples])
+
+
+def test_segments_do_not_end_at_the_refreshes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The loop keeper's refreshes (every 100 periods) and checks run inside the segment: in a 1.3 s
+    run with no event, fault or capture the kernel returns only for the periods the Python loop
+    must run (here the first checks, which close the start's drift), not at the 13 refreshes, and
+    the run equals the Python loop (whose refreshes call the same kernel) bit for bit."""
+    import obr_pin.sim.segment as segment
+
+    kernel, calls = segment.run_segment, [0]
+
+    def counted(*arguments: Any) -> int:
+        calls[0] += 1
+        return kernel(*arguments)
+
+    monkeypatch.setattr(segment, "run_segment", counted)
+    fast, slow = _both(5, _sines(1.3), 1.3)
+    in_python = 1300 - int(fast[1].facts["compiled_periods"])
+    assert in_python <= 3 and calls[0] == 1 + in_python
+    _assert_same(fast, slow)
