@@ -4,13 +4,13 @@ Each is one numba call around the native shim (:mod:`obr_pin.closed_loop.native`
 binding calls between kernel calls:
 
 * :func:`closes`: ``computeJointJacobians(q)``, then :func:`~obr_pin.closed_loop._kernels.closure`;
-* :func:`terms` (G formed at q already): ``crba(q)`` for M, v = G dtheta, ``rnea(q, v, 0)`` for
-  nle = C v + g with the joint velocities and accelerations at zero joint acceleration
-  (``native.velocity_terms``),
-  ``computeGeneralizedGravity(q)`` for g, then
-  :func:`~obr_pin.closed_loop._dynamics_kernels.dynamics_terms`;
+* :func:`terms` (G formed at q already): ``crba(q)`` for M, v = G dtheta, then from the CRBA's
+  placements, world Jacobian and centroidal map in one more pass (``native.crba_terms``) nle =
+  C v + g, the joint velocities and accelerations at zero joint acceleration and g (the same as
+  ``rnea(q, v, 0)`` and ``computeGeneralizedGravity(q)``, which a model with a joint not of one DOF
+  takes instead), then :func:`~obr_pin.closed_loop._dynamics_kernels.dynamics_terms`;
 * :func:`closed_terms`: ``crba(q)`` (its placements and world Jacobian serve the closure too),
-  the closure kernel, then the rest of :func:`terms`: a state's dynamics in three traversals of
+  the closure kernel, then the rest of :func:`terms`: a state's dynamics in two traversals of
   the tree, where the binding form takes ``computeJointJacobians`` and ``computeAllTerms``.
 
 The same quantities as the binding form's ``computeAllTerms`` (``tests/test_native.py`` compares
@@ -96,9 +96,10 @@ def _after_mass(
     """With M and G at q: v = G dtheta, the velocity terms (RNEA at zero acceleration), the gravity
     (``with_gravity``; else ``g_out`` is not touched), the projected dynamics."""
     matvec(head[13], dtheta, velocity)
-    native.velocity_terms(handle, q, velocity)
-    if with_gravity:
-        native.gravity(handle, q)
+    if not native.crba_terms(handle, velocity, with_gravity):  # (one pass from the CRBA's quantities)
+        native.velocity_terms(handle, q, velocity)
+        if with_gravity:
+            native.gravity(handle, q)
     return dynamics_terms(*head, ddtheta, with_acceleration, with_gravity, mass_out, h_out, g_out, torque_out)  # type: ignore[call-arg]
 
 

@@ -34,7 +34,7 @@ FloatArray = npt.NDArray[np.float64]
 
 LIBRARY = Path(__file__).resolve().parent / "_shim" / "libobr_shim.so"
 #: The shim's ABI version this module speaks (``obr_shim_abi()`` in shim.cpp).
-ABI = 5
+ABI = 6
 #: Set to ``0`` (or ``false``, ``off``, ``no``) to run the numba-and-binding form even where the
 #: library is built.
 SWITCH = "OBR_PIN_NATIVE"
@@ -118,6 +118,7 @@ _rnea: Any = types.ExternalFunction("obr_shim_rnea", _void(_intp, _intp, _intp, 
 _crba: Any = types.ExternalFunction("obr_shim_crba", _void(_intp, _intp))
 _velocity_terms: Any = types.ExternalFunction("obr_shim_velocity_terms", _void(_intp, _intp, _intp))
 _gravity: Any = types.ExternalFunction("obr_shim_gravity", _void(_intp, _intp))
+_crba_terms: Any = types.ExternalFunction("obr_shim_crba_terms", types.int32(_intp, _intp, types.int32))
 _dynamics: Any = types.ExternalFunction("obr_shim_constraint_dynamics", _void(_intp, _intp, _intp, _intp))
 _constraints_jacobian: Any = types.ExternalFunction("obr_shim_constraints_jacobian", _void(_intp))
 _jit = numba.njit(cache=True, nogil=True)
@@ -160,6 +161,15 @@ def velocity_terms(handle: int, q: FloatArray, v: FloatArray) -> None:
 def crba(handle: int, q: FloatArray) -> None:
     """``pinocchio::crba(q)``, world convention: placements, J, and M (made symmetric)."""
     _crba(handle, q.ctypes.data)
+
+
+@_jit
+def crba_terms(handle: int, v: FloatArray, with_gravity: bool) -> bool:
+    """Right after :func:`crba` at q: what :func:`velocity_terms` (``tau`` = C v + g, ``velocities``,
+    ``accelerations``) and, ``with_gravity``, :func:`gravity` leave, from the CRBA's placements,
+    world Jacobian and centroidal map in one pass (Newton-Euler in the world frame; shim.cpp).
+    False where the model has a joint of more or less than one DOF (nothing done: call those two)."""
+    return _crba_terms(handle, v.ctypes.data, 1 if with_gravity else 0) == 0
 
 
 @_jit

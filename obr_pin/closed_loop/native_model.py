@@ -34,6 +34,7 @@ from obr_pin.closed_loop.native import (
     constraint_dynamics,
     constraints_jacobian,
     crba,
+    crba_terms,
     forward_kinematics,
     gravity,
     joint_jacobians,
@@ -232,6 +233,12 @@ class NativeModel:
         _agree("velocity terms' motions", [(self.accelerations[j], data.a[j].vector) for j in range(n)])
         gravity(h, q)
         _agree("gravity", [(self.g, pin.computeGeneralizedGravity(model, data, q))])
+        crba(h, q)
+        if crba_terms(h, v, True):
+            pin.computeAllTerms(model, data, q, v)
+            _agree("crba terms", [(self.tau, data.nle), (self.g, data.g)])
+            _agree("crba terms' motions", [(self.velocities[j], data.v[j].vector) for j in range(n)])
+            _agree("crba terms' motions", [(self.accelerations[j], data.a[j].vector) for j in range(n)])
         joint_jacobians(h, q)
         _agree("computeJointJacobians", [(self.J, pin.computeJointJacobians(model, data, q))])
         forward_kinematics(h, q)

@@ -176,7 +176,7 @@ namespace obr
   }
 
 // The shim's ABI version: Python refuses a library whose version differs from the one it expects.
-OBR_EXPORT int obr_shim_abi() { return 5; }
+OBR_EXPORT int obr_shim_abi() { return 6; }
 
 // A model of njoints joints (joint 0 the universe, its entries ignored). types[i]: 0-2 revolute
 // about x, y, z; 3 revolute about axes[3i:3i+3]; 4-6 prismatic along x, y, z; 7 prismatic along
@@ -374,6 +374,65 @@ OBR_EXPORT void obr_shim_velocity_terms(void * handle, const double * q, const d
   for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)s.model.njoints; ++i)
     d.a[i] = d.a_gf[i] + d.oMi[i].actInv(s.model.gravity);
   })
+}
+
+// The velocity terms and the gravity right after obr_shim_crba at q, from what the CRBA left (the
+// placements oMi, the world joint Jacobian J, whose columns are the joints' motion subspaces in the
+// world, and the centroidal map Ag = oYcrb_i S_i, the subtree's composite inertia times them): the
+// same quantities as obr_shim_velocity_terms and obr_shim_gravity, without their two traversals that
+// compute the kinematics again. Newton-Euler in the world frame (every motion and force at the
+// world origin, so the backward pass needs no transforms): ov_i = ov_p + S_i v_i, oa_i = oa_p +
+// ov_i x S_i v_i (zero joint acceleration), of_i = oI_i (oa_i - g) + ov_i x* oI_i ov_i with
+// oI_i = oMi.act(I_i), then tau_k = S_k . (sum of of over the subtree) (nle = C v + g, into the tau
+// array); with_gravity: g_k = -Ag_k . g (the subtree's weight on S_k, into the g array). The joint
+// velocities and the accelerations without gravity go into the v and a arrays in each joint's frame
+// (oMi^-1 ov, oMi^-1 oa), as computeAllTerms's. 1-DOF joints only (the collection's; a model with
+// a mimic joint takes the two-traversal path: this returns -1 and does nothing), armature enters
+// only through M (zero joint acceleration).
+OBR_EXPORT int obr_shim_crba_terms(void * handle, const double * v, int with_gravity)
+{
+  obr::Shim & s = *(obr::Shim *)handle;
+  const obr::Model & m = s.model;
+  for (int i = 1; i < m.njoints; ++i)
+    if (m.nvs[(std::size_t)i] != 1 || m.idx_vs[(std::size_t)i] >= m.nv)
+      return -1;
+  OBR_GUARDED({
+  obr::Data & d = *s.data;
+  const pinocchio::Motion minus_g = -m.gravity;
+  for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)m.njoints; ++i)
+  {
+    const pinocchio::JointIndex parent = m.parents[i];
+    const int k = m.idx_vs[i];
+    const pinocchio::Motion joint(d.J.col(k) * v[k]);
+    if (parent > 0)
+    {
+      d.ov[i] = d.ov[parent] + joint;
+      d.oa[i] = d.oa[parent] + d.ov[i].cross(joint);
+    }
+    else
+    {
+      d.ov[i] = joint;
+      d.oa[i].setZero();  // joint x joint
+    }
+    const pinocchio::Inertia body = d.oMi[i].act(m.inertias[i]);
+    d.oh[i] = body * d.ov[i];
+    d.of[i] = body * (d.oa[i] + minus_g) + d.ov[i].cross(d.oh[i]);
+    d.v[i] = d.oMi[i].actInv(d.ov[i]);
+    d.a[i] = d.oMi[i].actInv(d.oa[i]);
+  }
+  for (pinocchio::JointIndex i = (pinocchio::JointIndex)m.njoints - 1; i >= 1; --i)
+  {
+    const int k = m.idx_vs[i];
+    d.tau[k] = d.J.col(k).dot(d.of[i].toVector());
+    const pinocchio::JointIndex parent = m.parents[i];
+    if (parent > 0)
+      d.of[parent] += d.of[i];
+  }
+  if (with_gravity)
+    for (int k = 0; k < m.nv; ++k)
+      d.g[k] = -d.Ag.col(k).dot(m.gravity.toVector());
+  })
+  return 0;
 }
 
 // RNEA: tau = M a + C v + g into the tau array (the joint velocities into the v array).
