@@ -19,9 +19,10 @@ core.
 
 By default the benchmark runs once per core it may use, each time in a child process pinned to that
 core, and reports the factors of the idle core, the one whose stand-alone constraintDynamics call ran
-fastest, with the other cores' on a line each (on this 2-core virtual machine one core runs much
-slower at times: it shares a physical core with a busy neighbour, or takes the interrupts).
-``--cpu N`` runs on core N only, ``--quick`` in this process.
+fastest, with the other cores' on a line each (on a virtual machine one core may run much slower
+at times: it shares a physical core with a busy neighbour, or takes the interrupts). ``--cpu N``
+runs on core N only (this process pins itself after its imports: start it under ``taskset -c N``
+to pin the threads those start too), ``--quick`` in this process.
 
 Run:  python benchmarks/plant.py [--seconds 10] [--repeat 3] [--substeps 1] [--cpu N] [--quick]
 """
@@ -29,6 +30,7 @@ Run:  python benchmarks/plant.py [--seconds 10] [--repeat 3] [--substeps 1] [--c
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import subprocess
 import sys
@@ -221,12 +223,15 @@ def on_each_core(arguments: list[str], cores: list[int]) -> None:
     for core in cores:
         print(f"== core {core}", flush=True)
         command = [sys.executable, str(Path(__file__).resolve()), "--cpu", str(core), *arguments]
-        child = subprocess.run(command, capture_output=True, text=True, check=False)
+        pin_to = functools.partial(os.sched_setaffinity, 0, {core})  # before it starts: its threads stay there
+        child = subprocess.run(command, capture_output=True, text=True, check=False, preexec_fn=pin_to)
         sys.stdout.write(child.stdout)
         if child.returncode != 0:
             sys.stderr.write(child.stderr)
             raise SystemExit(f"the benchmark on core {core} failed (exit {child.returncode})")
         found[core] = figures_of(child.stdout)
+        if set(found[core]) != {REFERENCE, *FACTORS}:
+            raise SystemExit(f"the benchmark on core {core} printed no figures (its output is above)")
     idle = min(found, key=lambda core: found[core][REFERENCE])
     others = ", ".join(f"core {c}: {found[c][REFERENCE]:.2f} us" for c in cores if c != idle)
     print(f"== the idle core: {idle} (one constraintDynamics call {found[idle][REFERENCE]:.2f} us; {others})")

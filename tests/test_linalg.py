@@ -118,3 +118,17 @@ def test_back_substitution_solves_the_triangle(columns: int) -> None:
     solved = b.copy()
     back_substitute(upper, solved)
     np.testing.assert_allclose(upper @ solved, b, rtol=0, atol=1e-13)
+
+
+def test_no_right_hand_side_is_no_work() -> None:
+    """k = 0 columns (a model without actuated joints asks for G of no columns): nothing is read or
+    written."""
+    rng = np.random.default_rng(3)
+    factored, tau = rng.standard_normal((6, 4)), np.empty(4)
+    householder_qr(factored, tau)
+    before = factored.copy()
+    empty = np.empty((6, 0))
+    qr_least_squares(factored, tau, empty)
+    qr_apply_transpose(factored, tau, empty)
+    back_substitute(factored, empty)
+    assert empty.shape == (6, 0) and np.array_equal(factored, before)

@@ -115,6 +115,8 @@ def qr_apply_transpose(factored: FloatArray, tau: FloatArray, b: FloatArray) -> 
     them bit for bit)."""
     m, n = factored.shape
     k = b.shape[1]
+    if k == 0:
+        return
     if k > 1:
         dots = np.empty(k)
         for j in range(n):
@@ -160,6 +162,8 @@ def back_substitute(factored: FloatArray, b: FloatArray) -> None:
     right-hand sides row by row, each entry's subtractions in the column form's order."""
     n = factored.shape[1]
     k = b.shape[1]
+    if k == 0:
+        return
     if k > 1:
         for i in range(n - 1, -1, -1):
             for p in range(i + 1, n):

@@ -88,7 +88,7 @@ def test_sliding_friction_is_the_law_at_the_sliding_speed(built) -> None:
         after, energy = np.zeros(5), np.zeros(2)
         drive = plant.mechanics.drive
         _kernels.motor_kick(speed, torque, np.zeros(5), half_step, drive, built.friction.packed, after, energy)
-        np.testing.assert_allclose(after, speed, rtol=1e-10)  # the fixed-point iteration's tolerance
+        np.testing.assert_allclose(after, speed, rtol=1e-10)  # the slide solver's 1e-12, with margin
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -337,3 +337,30 @@ def test_segments_do_not_end_at_the_refreshes(monkeypatch: pytest.MonkeyPatch) -
     in_python = 1300 - int(fast[1].facts["compiled_periods"])
     assert in_python <= 3 and calls[0] == 1 + in_python
     _assert_same(fast, slow)
+
+
+def test_a_refresh_that_fails_in_the_kernel_raises_as_in_python(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A refresh the compiled segment cannot take (here every passive block is called singular: a
+    rank tolerance of 1) leaves its period to the Python loop, which raises the typed error at the
+    same time and state as a run without segments."""
+    import obr_pin.sim.segment as segment
+    from obr_pin.errors import SingularityError
+
+    kernel, returned = segment.run_segment, []
+
+    def watched(*arguments: Any) -> int:
+        returned.append(kernel(*arguments))
+        return returned[-1]
+
+    monkeypatch.setattr(segment, "run_segment", watched)
+    outcomes = []
+    for hide in (False, True):
+        plant = Plant(as_built(seed=3))
+        plant.robot.loop.singular_tolerance = 1.0
+        controller = _pd(plant)
+        with pytest.raises(SingularityError, match="singular configuration") as raised:
+            plant.run(Hidden(controller) if hide else controller, _sines(0.3), 0.3, progress=False)
+        outcomes.append((str(raised.value), plant.time, plant.theta))
+    assert returned == [0]  # the segment's first period, left to Python
+    assert outcomes[0][:2] == outcomes[1][:2]
+    np.testing.assert_array_equal(outcomes[0][2], outcomes[1][2])

@@ -71,8 +71,9 @@ def _sliding_speed(row: np.ndarray, side: int, target: float, compliance: float)
     """The root s in (0, target) of s - target + compliance f(s) = 0 [rad/s] (f the slip level of
     ``row`` on ``side``, ``compliance`` = h / J): safeguarded Newton, bisection wherever a step would
     leave the bracket. The bracket holds a root whenever the motor slides (target > compliance F_s,
-    the stiction level being f at zero speed); converged when a step is within 1e-13 + 1e-12 s
-    (60 evaluations at most: bisection alone halves the bracket to that width from 1e4 rad/s)."""
+    the stiction level being f at zero speed); converged when a step or the bracket is within
+    1e-13 + 1e-12 s. At most 60 iterations (the last iterate is returned should they run out; the
+    kicks of ``tests/sim/test_mechanics.py`` check the residual of what it returns)."""
     low, high = 0.0, target
     value, slope = _slip_with_slope(row, side, target)
     s = target - compliance * value  # the first fixed-point iterate
@@ -121,14 +122,15 @@ def motor_kick(
     """
     for i in range(speed.shape[0]):
         ratio, inertia = drive[0, i], drive[3, i]
+        compliance = h / inertia
         w0 = speed[i]
         free = w0 + h * (torque[i] - ratio * tendon[i]) / inertia
         w1 = 0.0
         if free != 0.0:
             side = 0 if free > 0.0 else 1
             sign = 1.0 if free > 0.0 else -1.0
-            if abs(free) > h * friction[i, 2 + side] / inertia:  # beyond stiction: it slides
-                w1 = sign * _sliding_speed(friction[i], side, abs(free), h / inertia)
+            if abs(free) > compliance * friction[i, 2 + side]:  # beyond stiction: it slides
+                w1 = sign * _sliding_speed(friction[i], side, abs(free), compliance)
         mean = 0.5 * (w0 + w1)
         energy[0] += h * torque[i] * mean
         energy[1] += inertia * (free - w1) * mean

@@ -58,9 +58,9 @@ def refresh(
     local_jacobian: np.ndarray, velocity_pinv: np.ndarray,
 ) -> int:  # fmt: skip
     """Both pseudo-inverses at ``q`` (nq,), unchanged (see the module docstring): REFRESHED, or the
-    closure's NOT_FINITE or SINGULAR (the pseudo-inverses may then be partly written; ``closed_at``
-    is untouched). ``handle``: the plant's shim model (its last dynamics call's constraint
-    Jacobian lands in ``local_jacobian``); ``closure``: the keeper's
+    closure's NOT_FINITE or SINGULAR (the pseudo-inverses may then be partly written, and
+    ``closed_at`` too where the closure itself passed). ``handle``: the plant's shim model (its
+    last dynamics call's constraint Jacobian lands in ``local_jacobian``); ``closure``: the keeper's
     :attr:`~obr_pin.closed_loop.CompiledClosure.fused_closure`, whose residual Jacobian buffer is
     ``residual_jacobian``."""
     status, _, _ = closes(closure[0], q, *closure[1:-1])
