@@ -4,8 +4,9 @@ Where the native shim is built (:mod:`obr_pin.closed_loop.native`), the usual pa
 :meth:`obr_pin.completion.Completion.close_fast` (the closed-form seed, one
 ``computeJointJacobians``, the closure kernel that finds the loops closed and forms G, the passive
 limits) and of :meth:`obr_pin.Robot.dynamics_batch` (the seed, ``crba``, the closure kernel,
-G dtheta, RNEA at zero acceleration, the generalized gravity and the projected dynamics, state
-after state) run without returning to Python. Every state the usual
+G dtheta, the velocity terms and the generalized gravity from the CRBA's quantities
+(``native.crba_terms``) and the projected dynamics, state after state) run without returning to
+Python. Every state the usual
 path does not take (a singular or limit verdict, a Newton step, a passive limit, an overflow) is
 handed back to the caller, whose Python path decides it as before and raises its typed errors; so
 the numbers and the errors are those of the per-call route (``tests/test_native.py``).
