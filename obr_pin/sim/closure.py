@@ -144,8 +144,9 @@ class LoopKeeper:
             InputError: q not finite.
             SingularityError: a passive constraint block loses rank at q.
         """
-        if self.native is not None:
-            status = refresh_kernel(self.native.handle, q, *self._refresh_arguments())  # type: ignore[arg-type]
+        if self.native is not None:  # (the shim reads q as a C-contiguous float64 array: no copy when it is one)
+            at = np.ascontiguousarray(q, dtype=np.float64)
+            status = refresh_kernel(self.native.handle, at, *self._refresh_arguments())  # type: ignore[arg-type]
             if status == REFRESHED:
                 self._refreshed_at[0] = tick
                 return
