@@ -122,13 +122,14 @@ def test_back_substitution_solves_the_triangle(columns: int) -> None:
 
 def test_no_right_hand_side_is_no_work() -> None:
     """k = 0 columns (a model without actuated joints asks for G of no columns): nothing is read or
-    written."""
+    written. Checked on the kernels' Python form too, where an index past a zero-size array raises
+    (the compiled form has no bounds check: such a read or write would go unseen there)."""
     rng = np.random.default_rng(3)
     factored, tau = rng.standard_normal((6, 4)), np.empty(4)
     householder_qr(factored, tau)
     before = factored.copy()
     empty = np.empty((6, 0))
+    qr_apply_transpose.py_func(factored, tau, empty)
+    back_substitute.py_func(factored, empty)
     qr_least_squares(factored, tau, empty)
-    qr_apply_transpose(factored, tau, empty)
-    back_substitute(factored, empty)
     assert empty.shape == (6, 0) and np.array_equal(factored, before)
